@@ -13,15 +13,20 @@ parameter symbols (numbers can be substituted).
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass, field
 
 import sympy as sp
 
 from .controllers import PACKET_FIELDS, ControllerSettings
 from .plants.base import Plant
 
-__all__ = ["SymbolicLaw", "symbolic_law", "symbolic_basis"]
+__all__ = ["SymbolicLaw", "symbolic_law", "symbolic_basis", "FREE_GROUPS", "GAIN_NAMES"]
+
+#: Groups of numbers that :func:`symbolic_law` can leave as symbols (``free=``).
+FREE_GROUPS = ("gains", "reference", "weights")
+#: The controller gains that ``free=("gains",)`` turns into symbols ``gain_<name>``.
+GAIN_NAMES = ("c1", "c2", "c3", "c", "gamma", "gamma_f")
 
 
 def symbolic_basis(s: sp.Expr, settings: ControllerSettings, safe: bool) -> list[sp.Expr]:
@@ -67,6 +72,9 @@ class SymbolicLaw:
         Derivatives of the weights, same order as ``theta``, ``xi``.
     phi : sympy.Matrix
         The Phi used (per ``phi_mode``).
+    constants : dict Symbol -> float
+        The numbers left as symbols (``free=`` of :func:`symbolic_law`) with their values;
+        empty when every number is inlined.
     """
 
     x: list
@@ -81,6 +89,7 @@ class SymbolicLaw:
     dtheta: list
     dxi: list
     phi: sp.Matrix
+    constants: dict = field(default_factory=dict)
 
     @property
     def inputs(self) -> list:
@@ -94,7 +103,8 @@ class SymbolicLaw:
 
 
 def symbolic_law(plant: Plant, *, neighbours: Mapping[int, float], pinning: float, reference: Sequence[float],
-                 settings: ControllerSettings | None = None, safe: bool = False) -> SymbolicLaw:
+                 settings: ControllerSettings | None = None, safe: bool = False,
+                 free: Collection[str] = ()) -> SymbolicLaw:
     """The AFSMC law of one agent as expressions, matching :func:`~afsmc_blocks.controllers.afsmc_controller`.
 
     Parameters
@@ -108,12 +118,30 @@ def symbolic_law(plant: Plant, *, neighbours: Mapping[int, float], pinning: floa
     settings : ControllerSettings, optional
     safe : bool
         Numerically safe softmax (for code generation); see :func:`symbolic_basis`.
+    free : collection of {"gains", "reference", "weights"}
+        Numbers to keep as symbols instead of inlining them, so that generated code can take
+        them as run-time parameters: ``gains`` gives ``gain_c1 ... gain_gamma_f``,
+        ``reference`` gives ``ref_<k>``, ``weights`` gives ``a_<j>`` and ``b_pin``. Their
+        values are in :attr:`SymbolicLaw.constants`. The structure (which neighbours exist,
+        whether the agent is a leader) still follows the numbers given.
 
     Returns
     -------
     SymbolicLaw
     """
     settings = settings or ControllerSettings()
+    unknown = set(free) - set(FREE_GROUPS)
+    if unknown:
+        raise ValueError(f"free= names unknown groups {sorted(unknown)}; choose from {', '.join(FREE_GROUPS)}")
+    constants: dict = {}
+
+    def number(value: float, name: str, group: str) -> sp.Expr:
+        if group not in free:
+            return sp.Float(value)
+        symbol = sp.Symbol(name)
+        constants[symbol] = float(value)
+        return symbol
+
     d = plant.definition
     n, nmf = plant.n, settings.basis.size
     x, w = list(d.x), list(d.w)
@@ -126,19 +154,19 @@ def symbolic_law(plant: Plant, *, neighbours: Mapping[int, float], pinning: floa
     if settings.phi_mode == "model":
         phi = plant.Phi
     elif settings.phi_mode == "exact":
-        phi = sp.Float(settings.c3) * plant.G4 + plant.H4
+        phi = number(settings.c3, "gain_c3", "gains") * plant.G4 + plant.H4
     else:
         phi = sp.eye(n)
     own = [x[:n], x[n:2 * n], f1, jf]
-    lead = [[sp.Float(r) for r in reference], [0] * n, [0] * n, [0] * n]
-    weights = {j: sp.Float(neighbours[j]) for j in senders}
-    b = sp.Float(pinning)
+    lead = [[number(r, f"ref_{k}", "reference") for k, r in enumerate(reference)], [0] * n, [0] * n, [0] * n]
+    weights = {j: number(neighbours[j], f"a_{j}", "weights") for j in senders}
+    b = number(pinning, "b_pin", "weights")
     total = sum(weights.values(), sp.Integer(0)) + b
     in_degree = sum(weights.values(), sp.Integer(0))
     leader = not senders and pinning > 0
     e = [[sum((weights[j] * (packets[j][f * n + k] - own[f][k]) for j in senders), sp.Integer(0))
           + b * (lead[f][k] - own[f][k]) for k in range(n)] for f in range(4)]
-    c1, c2, c3, c = (sp.Float(v) for v in (settings.c1, settings.c2, settings.c3, settings.c))
+    c1, c2, c3, c, gamma, gamma_f = (number(getattr(settings, g), f"gain_{g}", "gains") for g in GAIN_NAMES)
     s = [c1 * e[0][k] + c2 * e[1][k] + c3 * e[2][k] + e[3][k] for k in range(n)]
     W = [symbolic_basis(s[k], settings, safe) for k in range(n)]
     u_fz = [sum(theta[k * nmf + r] * W[k][r] for r in range(nmf)) for k in range(n)]
@@ -157,8 +185,9 @@ def symbolic_law(plant: Plant, *, neighbours: Mapping[int, float], pinning: floa
     d_eff = sp.Integer(1) if leader else total
     sign = 1 if settings.adaptive_sign == "spec" else -1
     phit_s = list(phi.T * sp.Matrix(s))
-    dtheta = [sign * sp.Float(settings.gamma) * W[k][r] * d_eff * phit_s[k] for k in range(n) for r in range(nmf)]
-    dxi = [sign * sp.Float(settings.gamma_f) * W[k][r] * d_eff * s[k] for k in range(n) for r in range(nmf)]
+    dtheta = [sign * gamma * W[k][r] * d_eff * phit_s[k] for k in range(n) for r in range(nmf)]
+    dxi = [sign * gamma_f * W[k][r] * d_eff * s[k] for k in range(n) for r in range(nmf)]
     packet = [*x[:n], *x[n:2 * n], *f1, *jf, *s]
     return SymbolicLaw(x=x, w=w, packets=packets, theta=theta, xi=xi, parameters=params, u=u, packet=packet,
-                       e=[e[f][k] for f in range(4) for k in range(n)], dtheta=dtheta, dxi=dxi, phi=phi)
+                       e=[e[f][k] for f in range(4) for k in range(n)], dtheta=dtheta, dxi=dxi, phi=phi,
+                       constants=constants)
