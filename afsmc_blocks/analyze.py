@@ -20,8 +20,9 @@ def _complex_list(values) -> list:
 
 
 def analyze_scenario(scenario: Scenario, out_dir=None, *, order: int = 4, delays: Sequence[float] | None = None,
-                     orders: Sequence[int] = (2, 4, 6), t_max: float = 4.0, engine: str = "blocks") -> dict:
-    """Simulate, find the consensus point, linearise and sweep the delay.
+                     orders: Sequence[int] = (2, 4, 6), t_max: float = 4.0, engine: str = "blocks", grid: int = 25,
+                     confirm_horizon: float = 50.0) -> dict:
+    """Simulate, find the consensus point, linearise, sweep the delay and confirm a delay margin.
 
     Parameters
     ----------
@@ -39,6 +40,13 @@ def analyze_scenario(scenario: Scenario, out_dir=None, *, order: int = 4, delays
         Largest delay swept and searched for a margin.
     engine : str
         Engine of the simulation that gives the weights.
+    grid : int
+        Coarse grid of the margin search over ``[0, t_max]`` (refined by bisection).
+    confirm_horizon : float
+        When a margin is found, the exact-delay nonlinear network (weights frozen, adaptation
+        off) is simulated this long at 0.8 and 1.4 times the margin, from a perturbed
+        consensus point, and the growth rate of the perturbation is compared with the
+        linearisation's (``margin_check``). 0 skips it.
 
     Returns
     -------
@@ -56,15 +64,24 @@ def analyze_scenario(scenario: Scenario, out_dir=None, *, order: int = 4, delays
     delays = np.linspace(t_max / 12, t_max, 12) if delays is None else np.asarray(delays, float)
     sweep = an.delay_sweep(network, point, delays, orders, point_network=pade)
     acyclic = network.graph.is_acyclic
-    margin = None if acyclic else an.delay_margin(network, point, t_max, order=max(orders), point_network=pade)
+    top = max(orders)
+    margin, check = None, None
     if acyclic:
+        stable_at_zero, crossings = None, []
         note = ("the graph is acyclic: the sliding variables form a cascade, the delay cannot close a loop, "
                 "so there is no delay margin (SPEC §6)")
-    elif margin is None:
-        note = (f"no crossing up to T = {t_max} s: with c = {network.settings.c} > max out-degree / 2 the "
-                "Lyapunov-Krasovskii argument of SPEC §6 gives delay-independent stability")
     else:
-        note = f"the rightmost frozen-weight eigenvalue crosses zero at T = {margin:.4g} s (Padé order {max(orders)})"
+        stable_at_zero, crossings = an.delay_crossings(network, point, t_max, order=top, grid=grid,
+                                                       point_network=pade)
+        margin = an.margin_from_crossings(stable_at_zero, crossings)
+        if margin is None:
+            note = (f"no loss of stability up to T = {t_max} s (Padé order {top}, grid of {grid} delays); the "
+                    "frozen fuzzy term does not undo the delay-independence of the s-exchange here")
+        else:
+            note = f"the rightmost frozen-weight eigenvalue crosses zero at T = {margin:.4g} s (Padé order {top})"
+        if margin and confirm_horizon > 0:
+            check = {side: _confirm(network, point, pade, factor * margin, confirm_horizon, scenario.dt, top)
+                     for side, factor in (("below", 0.8), ("above", 1.4))}
     doc = {
         "scenario": scenario.name, "pade_order": order,
         "point": {"residual": point.residual, "distance_to_reference": point.distance_to_reference,
@@ -77,6 +94,9 @@ def analyze_scenario(scenario: Scenario, out_dir=None, *, order: int = 4, delays
         "delay_sweep": {"delays": sweep["delays"].tolist(),
                         "rightmost_real": {str(k): sweep[k].tolist() for k in orders}},
         "graph_acyclic": acyclic, "delay_margin": margin, "margin_note": note,
+        "stable_at_zero_delay": stable_at_zero,
+        "delay_crossings": [{"delay": c.delay, "destabilising": c.destabilising} for c in crossings],
+        "margin_check": check,
     }
     if out_dir is not None:
         out = Path(out_dir)
@@ -84,6 +104,14 @@ def analyze_scenario(scenario: Scenario, out_dir=None, *, order: int = 4, delays
         (out / "analysis.json").write_text(json.dumps(doc, indent=2))
         _plots(out, network, pade, lin, frozen, sweep, orders)
     return doc
+
+
+def _confirm(network, point, pade, delay: float, horizon: float, dt: float, order: int) -> dict:
+    """One side of the margin on the nonlinear exact-delay network: predicted vs measured growth."""
+    response = an.frozen_weight_response(network, point, delay, horizon, dt=dt, order=order, point_network=pade)
+    measured = response.envelope_rate(window=horizon / 10, start=horizon / 5)
+    return {"delay": delay, "predicted_rate": response.predicted_rate, "measured_rate": measured,
+            "stable": bool(measured < 0), "agrees": bool((measured < 0) == (response.predicted_rate < 0))}
 
 
 def _plots(out: Path, network, pade, lin, frozen, sweep, orders) -> None:

@@ -59,12 +59,16 @@ def _analyze(args) -> int:
 
     scenario = load_scenario(args.scenario, _overrides(args))
     out = Path(args.out) if args.out else Path("runs") / scenario.name / "analysis"
-    doc = analyze_scenario(scenario, out, order=args.order, t_max=args.t_max)
+    doc = analyze_scenario(scenario, out, order=args.order, t_max=args.t_max, grid=args.grid,
+                           confirm_horizon=args.confirm_horizon, engine=args.engine, orders=args.orders)
     point = doc["point"]
     print(f"{scenario.name}: consensus point residual {point['residual']:.2e}, weights shifted by "
           f"{point['weight_shift']:.3g}; rightmost eigenvalue (weights frozen) {doc['rightmost_frozen'][0]:.4g}"
           f"{doc['rightmost_frozen'][1]:+.4g}j; {doc['adaptive']['zero_modes']} zero modes from the adaptive weights")
     print(f"delay margin: {doc['delay_margin']} ({doc['margin_note']})")
+    for side, check in (doc["margin_check"] or {}).items():
+        print(f"  nonlinear check {side} the margin, T = {check['delay']:.4g} s: perturbation grows at "
+              f"{check['measured_rate']:+.4f}/s (linearisation {check['predicted_rate']:+.4f}/s)")
     print(f"wrote {out}/")
     return EXIT_OK
 
@@ -107,6 +111,13 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument("--out", help="output folder")
     ana.add_argument("--order", type=int, default=4, help="Padé order of the linearisation (default 4)")
     ana.add_argument("--t-max", dest="t_max", type=float, default=4.0, help="largest delay swept (default 4 s)")
+    ana.add_argument("--orders", type=int, nargs="+", default=[2, 4, 6], metavar="K",
+                     help="Padé orders of the delay sweep; the largest also finds the margin (default 2 4 6)")
+    ana.add_argument("--grid", type=int, default=25, help="delays of the coarse margin search (default 25)")
+    ana.add_argument("--confirm-horizon", dest="confirm_horizon", type=float, default=50.0,
+                     help="seconds of the nonlinear check on each side of a margin (0 skips it; default 50)")
+    ana.add_argument("--engine", choices=("blocks", "flat"), default="flat",
+                     help="engine of the simulation that gives the weights (default flat)")
     ana.add_argument("--controller", choices=VARIANTS, help="controller variant")
     ana.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (as in run)")
     ana.set_defaults(handler=_analyze)

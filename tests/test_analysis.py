@@ -1,5 +1,7 @@
 """Linearisation around consensus: exact Jacobians, eigenvalues, delay dependence, delay margin."""
 
+from pathlib import Path
+
 import control as ct
 import numpy as np
 import pytest
@@ -7,6 +9,7 @@ import pytest
 from afsmc_blocks import analysis as an
 from afsmc_blocks import paper
 from afsmc_blocks.graph import bidirectional_chain
+from afsmc_blocks.scenario import load_scenario
 from afsmc_blocks.simulate import DiagramEvaluator, simulate
 
 
@@ -120,8 +123,9 @@ def test_pade_order_convergence_of_the_rightmost_eigenvalue(bidir_point):
 
 
 def test_bidirectional_chain_has_no_delay_margin_and_the_nonlinear_loop_decays_as_predicted(bidir_point):
-    """c = 3 > max out-degree / 2 = 1: SPEC §6's Lyapunov-Krasovskii argument gives delay-independence.
-    At the largest delay the exact-delay nonlinear network still converges, at the linear model's rate."""
+    """With the paper's membership functions the bidirectional chain keeps the delay-independence of
+    the s-exchange (c = 3 > max out-degree / 2, SPEC §6). At the largest delay the exact-delay
+    nonlinear network still converges, at the linear model's rate."""
     from afsmc_blocks.metrics import sync_metrics
 
     net, pade, point = bidir_point
@@ -156,3 +160,69 @@ def test_exact_delay_network_is_rejected_by_consensus_point(quad_proposed):
     net, result = quad_proposed
     with pytest.raises(ValueError, match="Padé links"):
         an.consensus_point(net, result)
+
+
+MARGIN_SCENARIO = Path(__file__).parents[1] / "diagrams" / "quadrotor_bidir_margin.toml"
+
+
+@pytest.fixture(scope="module")
+def margin_point():
+    scenario = load_scenario(MARGIN_SCENARIO)
+    net = scenario.build()
+    result = simulate(net, scenario.horizon, dt=scenario.dt, output_step=0.1, engine="flat")
+    pade = an.pade_network(net, order=4)
+    return net, pade, an.consensus_point(pade, result)
+
+
+@pytest.fixture(scope="module")
+def margin(margin_point):
+    net, pade, point = margin_point
+    stable_at_zero, crossings = an.delay_crossings(net, point, t_max=1.0, order=6, grid=6, point_network=pade)
+    return an.margin_from_crossings(stable_at_zero, crossings), crossings
+
+
+def test_delay_margin_on_a_cycle_is_a_converged_sign_change(margin_point, margin):
+    """The bisection's margin separates negative from positive rightmost real parts at every Padé order."""
+    net, pade, point = margin_point
+    value, crossings = margin
+    assert value is not None and 0 < value < 1.0, crossings
+    assert [c.delay for c in crossings if c.destabilising][0] == value
+    sweep = an.delay_sweep(net, point, [value - 0.01, value + 0.01], orders=(6, 8, 10), point_network=pade)
+    for order in (6, 8, 10):
+        below, above = sweep[order]
+        assert below < 0 < above, (order, sweep[order])
+
+
+def test_nonlinear_network_is_stable_just_below_the_margin_and_not_just_above(margin_point, margin):
+    """Adaptation off, weights frozen at the point: the exact-delay nonlinear network's perturbation decays
+    below the margin and grows above it, at the rate of the linearisation's rightmost eigenvalue."""
+    net, pade, point = margin_point
+    value, _ = margin
+    rates = {}
+    for side, T in (("below", 0.8 * value), ("above", 1.4 * value)):
+        response = an.frozen_weight_response(net, point, T, 50.0, dt=2e-3, order=8, point_network=pade)
+        rates[side] = (response.envelope_rate(window=5.0, start=10.0), response.predicted_rate)
+        if side == "above":
+            assert response.deviation[-200:].max() > 3 * response.deviation[(response.t > 10) & (response.t < 20)].max()
+    (below, below_pred), (above, above_pred) = rates["below"], rates["above"]
+    assert below < 0 < above, rates
+    assert below == pytest.approx(below_pred, rel=0.15) and above == pytest.approx(above_pred, rel=0.15), rates
+
+
+def test_afsmc_analyze_writes_the_margin_and_its_nonlinear_check(tmp_path, margin):
+    import json
+
+    from afsmc_blocks.cli import main
+
+    code = main(["analyze", str(MARGIN_SCENARIO), "--out", str(tmp_path), "--t-max", "1.0", "--grid", "6",
+                 "--orders", "6", "--confirm-horizon", "30"])
+    assert code == 0
+    doc = json.loads((tmp_path / "analysis.json").read_text())
+    assert not doc["graph_acyclic"]
+    # same network and weights as the API path, same Padé order
+    assert doc["delay_margin"] == pytest.approx(margin[0], abs=2e-3)
+    check = doc["margin_check"]
+    assert check["below"]["stable"] and not check["above"]["stable"]
+    assert check["below"]["agrees"] and check["above"]["agrees"]
+    for name in ("eigenvalues.png", "delay_sweep.png", "link_loop_bode.png"):
+        assert (tmp_path / name).stat().st_size > 1000
