@@ -45,7 +45,8 @@ def symbolic_basis(s: sp.Expr, settings: ControllerSettings, safe: bool) -> list
     basis = settings.basis
     logits = [-((s - sp.Float(c)) / sp.Float(basis.sigma)) ** 2 for c in basis.centres]
     if safe:
-        top = sp.Max(*logits)
+        # unevaluated: sympy would only try (and fail) to order the logits, for seconds when they hold symbols
+        top = sp.Max(*logits, evaluate=False)
         logits = [lg - top for lg in logits]
     mu = [sp.exp(lg) for lg in logits]
     total = sp.Add(*mu)
