@@ -7,7 +7,8 @@ A plant file describes an under-actuated system once, in sympy:
   its inverse,
 * the measured exogenous signals ``w(z)`` that the cascaded form treats as frozen
   (the quadrotor's thrust ``u1`` and yaw ``psi``),
-* the cascaded form itself: ``f1(x, w)``, ``f2(x, w)`` and ``g(x, w)``.
+* the cascaded form itself: ``f1(x, w)``, ``f2(x, w)`` and ``g(x, w)``,
+* the unit of every symbol (:mod:`afsmc_blocks.units` strings), for the exported FMUs.
 
 :func:`derive` turns that definition into a :class:`Plant`: the partial derivatives
 ``df1/dx^k``, ``Jf`` (eq. 6), ``Phi = df1/dx3 g`` and the exact ``u``-coefficient
@@ -22,6 +23,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
+
+from ..units import UnitError, parse_unit
 
 __all__ = ["PlantDefinition", "Plant", "derive", "DomainBound", "parameter_symbols"]
 
@@ -79,6 +82,12 @@ class PlantDefinition:
         The inverse map (only when ``x`` determines ``z``).
     domain : tuple of DomainBound
         Where the model is valid.
+    units : Mapping[str, str]
+        Unit of each symbol, by name: states ``z``, inputs ``u``, cascaded states ``x``, measured
+        signals ``w`` and parameters (an assumed parameter ``<p>_hat`` has the unit of ``<p>``).
+        Strings as :func:`afsmc_blocks.units.parse_unit` reads them (``"rad/s"``, ``"kg.m2"``,
+        ``"1"`` for dimensionless). Optional, but the shipped plants give every symbol one; an
+        exported FMU carries them.
     """
 
     name: str
@@ -95,6 +104,7 @@ class PlantDefinition:
     g: sp.Matrix
     z_of_x: sp.Matrix | None = None
     domain: tuple[DomainBound, ...] = ()
+    units: Mapping[str, str] = field(default_factory=dict)
 
 
 def _compile(exprs: sp.Matrix, args: Sequence[sp.Symbol]) -> Callable[..., np.ndarray]:
@@ -254,6 +264,15 @@ class Plant:
         """
         return np.array(self._fn[name].raw(*(v for group in groups for v in group)), dtype=complex)
 
+    @property
+    def units(self) -> dict[str, str]:
+        """Unit strings by symbol name (validated by :func:`derive`)."""
+        return dict(self.definition.units)
+
+    def missing_units(self) -> tuple[str, ...]:
+        """Names of the states, inputs, cascaded states, measured signals and parameters without a unit."""
+        return tuple(name for name in _unit_names(self.definition) if name not in self.definition.units)
+
     def domain_violation(self, z) -> str | None:
         """A message if ``z`` is outside the model's domain, else ``None``."""
         for index, bound in zip(self._names["domain_index"], self.definition.domain):
@@ -265,6 +284,25 @@ class Plant:
 
 def _flat(*matrices: sp.Matrix) -> sp.Matrix:
     return sp.Matrix([e for m in matrices for e in m])
+
+
+def _unit_names(d: PlantDefinition) -> list[str]:
+    """The symbol names a unit can be given for, in definition order."""
+    return [str(v) for group in (d.z, d.u, d.x, d.w) for v in group] + list(d.parameters)
+
+
+def _check_units(d: PlantDefinition) -> None:
+    if not isinstance(d.units, Mapping):
+        raise TypeError(f"plant '{d.name}': units must be a mapping symbol name -> unit string")
+    known = set(_unit_names(d))
+    for name, unit in d.units.items():
+        if name not in known:
+            raise ValueError(f"plant '{d.name}': units names '{name}', which is not a state, input, cascaded "
+                             f"state, measured signal or parameter of the plant")
+        try:
+            parse_unit(unit)
+        except UnitError as exc:
+            raise UnitError(f"plant '{d.name}', symbol '{name}': {exc}") from None
 
 
 def derive(definition: PlantDefinition) -> Plant:
@@ -283,7 +321,10 @@ def derive(definition: PlantDefinition) -> Plant:
     Raises
     ------
     ValueError
-        If the shapes of the definition do not form a cascaded normal form.
+        If the shapes of the definition do not form a cascaded normal form, or ``units`` names a
+        symbol the plant does not have.
+    UnitError
+        If a unit string does not parse (the message names the plant and the symbol).
     """
     d = definition
     n = len(d.u)
@@ -296,6 +337,7 @@ def derive(definition: PlantDefinition) -> Plant:
         raise ValueError(f"plant '{d.name}': g must be {n}x{n}, got {d.g.shape}")
     if d.x_of_z.shape != (4 * n, 1) or d.z_dot.shape != d.z.shape:
         raise ValueError(f"plant '{d.name}': x_of_z needs {4 * n} entries and z_dot the shape of z")
+    _check_units(d)
 
     x1, x2, x3, x4 = (d.x[k * n:(k + 1) * n, :] for k in range(4))
     df1 = tuple(d.f1.jacobian(xk) for xk in (x1, x2, x3, x4))

@@ -80,6 +80,9 @@ def _definition() -> PlantDefinition:
         z_of_x=sp.Matrix([x1 - L * sp.asinh(sp.tan(x3)), x2 - L * x4 / sp.cos(x3), x3, x4]),
         domain=(DomainBound("theta", float(sp.pi / 2), "the pole is horizontal: sec(theta) is unbounded "
                             "and Phi = df1/dx3 g vanishes"),),
+        units={"x": "m", "xdot": "m/s", "theta": "rad", "thetadot": "rad/s", "F": "N",
+               "x1": "m", "x2": "m/s", "x3": "rad", "x4": "rad/s",
+               "M_cart": "kg", "m_pole": "kg", "l_pole": "m", "J_pole": "kg.m2", "grav": "m/s2"},
     )
 
 

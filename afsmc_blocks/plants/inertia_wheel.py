@@ -85,6 +85,9 @@ def _definition() -> PlantDefinition:
         g=sp.Matrix([[-1 / (d11 - I2)]]),
         z_of_x=sp.Matrix([x3, x4, (x1 - x3) * d11 / I2, (x2 - x4) * d11 / I2]),
         domain=(DomainBound("q1", float(sp.pi / 2), "the pendulum is horizontal: df1/dx3 and Phi vanish"),),
+        units={"q1": "rad", "p1": "rad/s", "q2": "rad", "p2": "rad/s", "tau": "N.m",
+               "x1": "rad", "x2": "rad/s", "x3": "rad", "x4": "rad/s",
+               "m1": "kg", "lc1": "m", "I1": "kg.m2", "m2": "kg", "l1": "m", "I2": "kg.m2", "grav": "m/s2"},
     )
 
 

@@ -84,6 +84,18 @@ def _definition() -> PlantDefinition:
             DomainBound("phi", float(sp.pi / 2), "roll past 90 degrees: thrust cannot hold altitude"),
             DomainBound("theta", float(sp.pi / 2), "pitch past 90 degrees: thrust cannot hold altitude"),
         ),
+        units={
+            "x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad",
+            "xdot": "m/s", "ydot": "m/s", "zdot": "m/s", "phidot": "rad/s", "thetadot": "rad/s", "psidot": "rad/s",
+            "u3": "N.m", "u2": "N.m", "u1": "N", "psi_m": "rad", "psidot_m": "rad/s",
+            "X1_0": "m", "X1_1": "m", "X2_0": "m/s", "X2_1": "m/s", "X3_0": "rad", "X3_1": "rad",
+            "X4_0": "rad/s", "X4_1": "rad/s",
+            "m": "kg", "Ix": "kg.m2", "Iy": "kg.m2", "Iz": "kg.m2", "l": "m", "grav": "m/s2", "z_ref": "m",
+            # drag: forces cd * v (translational), torques cd * l * rate and cd6 * rate (rotational)
+            "cd1": "kg/s", "cd2": "kg/s", "cd3": "kg/s", "cd4": "kg.m/s", "cd5": "kg.m/s", "cd6": "kg.m2/s",
+            "JrOmega": "kg.m2/s",  # rotor angular momentum
+            "kz_p": "1/s2", "kz_d": "1/s", "kpsi_p": "1/s2", "kpsi_d": "1/s",
+        },
     )
 
 

@@ -53,6 +53,9 @@ def _definition() -> PlantDefinition:
         g=g,
         z_of_x=z_of_x,
         domain=(DomainBound("q2", float(sp.pi / 2), "the pendulum is horizontal: tan q2 is unbounded"),),
+        units={"q1": "rad", "p1": "rad/s", "q2": "rad", "p2": "rad/s", "u": "rad/s2",
+               "x1": "rad", "x2": "rad/s", "x3": "1", "x4": "1/s",  # x3 = tan q2 is a pure number
+               "J2": "kg.m2", "m2": "kg", "L1": "m", "l1": "m", "l2": "m", "grav": "m/s2"},
     )
 
 

@@ -97,6 +97,9 @@ def _definition() -> PlantDefinition:
         z_of_x=sp.Matrix([x1 - a * sp.sin(x3), x2 - a * sp.cos(x3) * x4, x3, x4]),
         domain=(DomainBound("theta", float(sp.pi / 2), "the rotor arm is normal to the motion: "
                             "df1/dx3 and Phi vanish"),),
+        units={"x": "m", "xdot": "m/s", "theta": "rad", "thetadot": "rad/s", "N": "N.m",
+               "x1": "m", "x2": "m/s", "x3": "rad", "x4": "rad/s",
+               "M_cart": "kg", "m_rotor": "kg", "e_rotor": "m", "I_rotor": "kg.m2", "k_spring": "N/m"},
     )
 
 

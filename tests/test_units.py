@@ -1,0 +1,53 @@
+"""Unit strings (afsmc_blocks.units) and the units on the plant definitions."""
+
+import dataclasses
+
+import pytest
+
+from afsmc_blocks.plants import derive, get_plant, rip
+from afsmc_blocks.units import UnitError, combine, format_unit, parse_unit
+
+PLANTS = ["rip", "quadrotor", "inertia_wheel", "tora", "cartpole"]
+
+
+@pytest.mark.parametrize("text, exponents", [
+    ("1", {}), ("rad", {"rad": 1}), ("m/s2", {"m": 1, "s": -2}), ("kg.m2", {"kg": 1, "m": 2}),
+    ("N.m", {"kg": 1, "m": 2, "s": -2}), ("N/m", {"kg": 1, "s": -2}), ("1/(s.rad)", {"s": -1, "rad": -1}),
+    ("kg.m/s", {"kg": 1, "m": 1, "s": -1}), ("s-1", {"s": -1}), ("J", {"kg": 1, "m": 2, "s": -2}),
+])
+def test_unit_strings_parse_to_si_exponents(text, exponents):
+    assert parse_unit(text) == exponents
+    assert parse_unit(format_unit(exponents)) == exponents  # the canonical spelling reads back
+
+
+@pytest.mark.parametrize("text, message", [
+    ("furlong", "'furlong' is not a unit symbol"), ("m/s/s", "one '/'"), ("1/m.s", "parentheses"),
+    ("1/(m.s", "unbalanced"), ("", "non-empty"), ("m^2", "'m\\^2'"),
+])
+def test_bad_unit_strings_say_what_is_wrong(text, message):
+    with pytest.raises(UnitError, match=message):
+        parse_unit(text)
+
+
+def test_combine_multiplies_and_divides():
+    assert combine((parse_unit("m"), 1), (parse_unit("s"), -2)) == parse_unit("m/s2")
+    assert combine((parse_unit("N.m"), 1), (parse_unit("kg.m2"), -1)) == parse_unit("1/s2")
+
+
+@pytest.mark.parametrize("name", PLANTS)
+def test_every_symbol_of_the_shipped_plants_has_a_unit(name):
+    plant = get_plant(name)
+    assert plant.missing_units() == ()
+    d = plant.definition
+    named = [str(v) for group in (d.z, d.u, d.x, d.w) for v in group] + list(d.parameters)
+    assert set(plant.units) == set(named)
+
+
+def test_units_are_checked_when_the_plant_is_derived():
+    d = rip().definition
+    with pytest.raises(UnitError, match="plant 'rip', symbol 'q1': unit 'furlong'"):
+        derive(dataclasses.replace(d, units={**d.units, "q1": "furlong"}))
+    with pytest.raises(ValueError, match="units names 'q9'"):
+        derive(dataclasses.replace(d, units={"q9": "rad"}))
+    bare = derive(dataclasses.replace(d, units={}))  # units are optional for a plant of your own
+    assert bare.missing_units()[:4] == ("q1", "p1", "q2", "p2")
