@@ -75,7 +75,8 @@ def _export_fmu(args) -> int:
 
     scenario = load_scenario(args.scenario, list(args.set or []))
     interfaces = {"me": ("me",), "cs": ("cs",), "both": ("me", "cs")}[args.kind]
-    path = export_fmu(scenario.build(), args.agent, args.out, kind=args.block, interfaces=interfaces)
+    path = export_fmu(scenario.build(), args.agent, args.out, kind=args.block, interfaces=interfaces,
+                      fmi_version=args.fmi)
     print(f"wrote {path}")
     return EXIT_OK
 
@@ -111,13 +112,13 @@ def _parser() -> argparse.ArgumentParser:
     ana.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (as in run)")
     ana.set_defaults(handler=_analyze)
 
-    fmu = sub.add_parser("export-fmu", help="export one agent of a scenario as a standalone FMI 2.0 FMU",
+    fmu = sub.add_parser("export-fmu", help="export one agent of a scenario as a standalone FMI 2.0 or 3.0 FMU",
                          description="Generate C from the symbolic definitions, compile it with gcc and write an FMU "
                          "(Model Exchange and/or Co-Simulation) of one agent, its plant or its controller.")
     fmu.add_argument("scenario", help="scenario file")
     fmu.add_argument("--agent", type=int, required=True, help="the agent to export (from 1)")
     fmu.add_argument("--out", help="the .fmu to write (default fmus/build/<plant>_<block><agent>.fmu)")
-    fmu.add_argument("--fmi", choices=("2",), default="2", help="FMI version (2.0 only)")
+    fmu.add_argument("--fmi", choices=("2", "3"), default="2", help="FMI version: 2 (2.0, default) or 3 (3.0)")
     fmu.add_argument("--kind", choices=("me", "cs", "both"), default="both", help="FMI interface(s) (default both)")
     fmu.add_argument("--block", choices=("agent", "plant", "controller"), default="agent",
                      help="plant + controller (default), the plant alone, or the controller alone")

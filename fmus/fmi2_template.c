@@ -1,51 +1,22 @@
 /*
  * FMI 2.0 runtime of the FMUs exported by afsmc_blocks (Model Exchange and Co-Simulation in one binary).
  *
- * Generic plumbing only: no model equation is written here. Everything model-specific comes from
- * "model.h", which afsmc_blocks.fmi generates from the symbolic definitions (sympy code generation):
- *
- *   MODEL_IDENTIFIER, MODEL_GUID       strings of the modelDescription.xml
- *   N_REAL, N_STATES, N_INPUTS         sizes; every variable is a real, its value reference is its index in r[]
- *   START[N_REAL]                      start values (0 for calculated variables)
- *   CAUSALITY[N_REAL]                  VAR_PARAMETER, VAR_INPUT, VAR_CONSTANT or VAR_OTHER (what fmi2SetReal allows)
- *   NAMES[N_REAL]                      variable names, for log messages
- *   STATE_VR[], DERIVATIVE_VR[]        continuous states and their derivatives, in state-vector order
- *   INPUT_VR[]                         real inputs
- *   VR_RK4_STEP                        the parameter holding the largest internal RK4 step of fmi2DoStep
- *   model_initialize(r)                states from their start parameters
- *   model_evaluate(r)                  derivatives and outputs from parameters, inputs and states
- *   model_domain_violation(r)          index of a violated domain bound, or -1 (DOMAIN_MESSAGES[index] says why)
+ * Generic plumbing only: no model equation is written here. The model comes from "model.h", which
+ * afsmc_blocks.fmi generates from the symbolic definitions (the contract is in fmus/README.md), through
+ * afsmc_runtime.h, the part of the runtime shared with fmi3_template.c.
  *
  * Co-Simulation: fmi2DoStep integrates with the classical RK4 on substeps no longer than the parameter
- * VR_RK4_STEP. Inputs are held over the step, or extrapolated linearly when the master gave their first
+ * rk4_step. Inputs are held over the step, or extrapolated linearly when the master gave their first
  * derivatives with fmi2SetRealInputDerivatives (canInterpolateInputs); those derivatives apply to the next
  * fmi2DoStep only, after which the inputs hold their extrapolated end-of-step values.
  */
 
-#include <math.h>
 #include <stdarg.h>
-#include <stdio.h>
 #include <stdlib.h>
-#include <string.h>
 
 #include "fmi2Functions.h"
 
-#define VAR_OTHER 0
-#define VAR_PARAMETER 1
-#define VAR_INPUT 2
-#define VAR_CONSTANT 3
-
-#include "model.h"
-
-typedef enum { PHASE_INSTANTIATED, PHASE_INITIALIZATION, PHASE_RUNNING, PHASE_TERMINATED, PHASE_ERROR } Phase;
-
-typedef struct {
-    fmi2Real r[N_REAL];
-    fmi2Real input_derivative[N_REAL];
-    fmi2Real time;
-    int dirty;
-    Phase phase;
-} Snapshot;
+#include "afsmc_runtime.h"
 
 typedef struct {
     Snapshot s;
@@ -73,31 +44,12 @@ static fmi2Status fail(Instance *inst, const char *function, const char *why) {
     return fmi2Error;
 }
 
-static void refresh(Instance *inst) {
-    if (inst->s.phase == PHASE_INSTANTIATED || inst->s.phase == PHASE_INITIALIZATION) model_initialize(inst->s.r);
-    if (inst->s.dirty || inst->s.phase == PHASE_INSTANTIATED || inst->s.phase == PHASE_INITIALIZATION) {
-        model_evaluate(inst->s.r);
-        inst->s.dirty = 0;
-    }
-}
-
-/* evaluate, then check the domain and that every derivative is finite */
+/* evaluate and check (afsmc_runtime.h); a failure is logged */
 static fmi2Status evaluate_checked(Instance *inst, const char *function) {
-    int k;
-    refresh(inst);
-    k = model_domain_violation(inst->s.r);
-    if (k >= 0) {
-        logf_(inst, fmi2Error, "logStatusError", "%s: t = %g: %s", function, inst->s.time, DOMAIN_MESSAGES[k]);
-        return fmi2Error;
-    }
-    for (k = 0; k < N_STATES; k++) {
-        if (!isfinite(inst->s.r[DERIVATIVE_VR[k]])) {
-            logf_(inst, fmi2Error, "logStatusError", "%s: t = %g: %s is not finite (the model diverged)", function,
-                  inst->s.time, NAMES[DERIVATIVE_VR[k]]);
-            return fmi2Error;
-        }
-    }
-    return fmi2OK;
+    char why[256];
+    if (snapshot_check(&inst->s, why, sizeof why) == 0) return fmi2OK;
+    logf_(inst, fmi2Error, "logStatusError", "%s: %s", function, why);
+    return fmi2Error;
 }
 
 /* ------------------------------------------------------------------ common functions */
@@ -140,9 +92,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     *inst = probe;
     inst->type = fmuType;
     inst->logging = loggingOn;
-    memcpy(inst->s.r, START, sizeof START);
-    inst->s.phase = PHASE_INSTANTIATED;
-    inst->s.dirty = 1;
+    snapshot_start(&inst->s);
     return inst;
 }
 
@@ -174,7 +124,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Instance *inst = (Instance *)c;
     if (!inst) return fmi2Error;
     if (inst->s.phase != PHASE_INITIALIZATION) return fail(inst, "fmi2ExitInitializationMode", "not initializing");
-    refresh(inst);
+    snapshot_refresh(&inst->s);
     inst->s.phase = PHASE_RUNNING;
     return fmi2OK;
 }
@@ -189,10 +139,7 @@ fmi2Status fmi2Terminate(fmi2Component c) {
 fmi2Status fmi2Reset(fmi2Component c) {
     Instance *inst = (Instance *)c;
     if (!inst) return fmi2Error;
-    memset(&inst->s, 0, sizeof inst->s);
-    memcpy(inst->s.r, START, sizeof START);
-    inst->s.phase = PHASE_INSTANTIATED;
-    inst->s.dirty = 1;
+    snapshot_start(&inst->s);
     return fmi2OK;
 }
 
@@ -202,7 +149,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (!inst) return fmi2Error;
     for (k = 0; k < nvr; k++)
         if (vr[k] >= N_REAL) return fail(inst, "fmi2GetReal", "unknown value reference");
-    if (nvr) refresh(inst);
+    if (nvr) snapshot_refresh(&inst->s);
     for (k = 0; k < nvr; k++) value[k] = inst->s.r[vr[k]];
     return fmi2OK;
 }
@@ -210,16 +157,14 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
     Instance *inst = (Instance *)c;
     size_t k;
-    int before_running;
+    const char *why;
     if (!inst) return fmi2Error;
-    before_running = inst->s.phase == PHASE_INSTANTIATED || inst->s.phase == PHASE_INITIALIZATION;
     for (k = 0; k < nvr; k++) {
-        if (vr[k] >= N_REAL) return fail(inst, "fmi2SetReal", "unknown value reference");
-        if (CAUSALITY[vr[k]] == VAR_INPUT) continue;
-        if (CAUSALITY[vr[k]] == VAR_PARAMETER && before_running) continue;
-        logf_(inst, fmi2Error, "logStatusError", "fmi2SetReal: %s cannot be set %s", NAMES[vr[k]],
-              CAUSALITY[vr[k]] == VAR_PARAMETER ? "after initialization (a fixed parameter)" : "(not an input or a parameter)");
-        return fmi2Error;
+        why = snapshot_refuses(&inst->s, vr[k]);
+        if (why) {
+            logf_(inst, fmi2Error, "logStatusError", "fmi2SetReal: %s %s", vr[k] < N_REAL ? NAMES[vr[k]] : "", why);
+            return fmi2Error;
+        }
     }
     for (k = 0; k < nvr; k++) inst->s.r[vr[k]] = value[k];
     if (nvr) inst->s.dirty = 1;
@@ -399,7 +344,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     size_t k;
     if (!inst) return fmi2Error;
     if (nx != N_STATES) return fail(inst, "fmi2GetContinuousStates", "wrong number of states");
-    refresh(inst);
+    snapshot_refresh(&inst->s);
     for (k = 0; k < nx; k++) x[k] = inst->s.r[STATE_VR[k]];
     return fmi2OK;
 }
@@ -437,63 +382,40 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return fail((Instance *)c, "fmi2GetRealOutputDerivatives", "not provided (maxOutputDerivativeOrder=0)");
 }
 
-/* derivatives at time t0 + tau for the states x, with the inputs extrapolated from their step-start values u0 */
-static fmi2Status stage(Instance *inst, const fmi2Real *u0, fmi2Real tau, const fmi2Real *x, fmi2Real *dx) {
+/* inputs over the step: their step-start values u0, extrapolated with the derivatives the master gave */
+typedef struct {
+    fmi2Real u0[N_INPUTS + 1];
+} Extrapolation;
+
+static int extrapolate(Snapshot *s, void *context, double tau) {
+    const Extrapolation *e = (const Extrapolation *)context;
     int k;
-    fmi2Status status;
-    for (k = 0; k < N_STATES; k++) inst->s.r[STATE_VR[k]] = x[k];
-    for (k = 0; k < N_INPUTS; k++)
-        inst->s.r[INPUT_VR[k]] = u0[k] + inst->s.input_derivative[INPUT_VR[k]] * tau;
-    inst->s.dirty = 1;
-    status = evaluate_checked(inst, "fmi2DoStep");
-    for (k = 0; k < N_STATES; k++) dx[k] = inst->s.r[DERIVATIVE_VR[k]];
-    return status;
+    for (k = 0; k < N_INPUTS; k++) s->r[INPUT_VR[k]] = e->u0[k] + s->input_derivative[INPUT_VR[k]] * tau;
+    return 0;
 }
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
     Instance *inst = (Instance *)c;
-    fmi2Real x[N_STATES + 1], xs[N_STATES + 1], k1[N_STATES + 1], k2[N_STATES + 1], k3[N_STATES + 1],
-        k4[N_STATES + 1], u0[N_INPUTS + 1];
-    fmi2Real h, largest, tau = 0.0;
-    long n, step;
+    Extrapolation e;
+    char why[256];
+    double failed_at;
     int k;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!inst) return fmi2Error;
     if (inst->type != fmi2CoSimulation) return fail(inst, "fmi2DoStep", "instantiated for Model Exchange");
     if (inst->s.phase != PHASE_RUNNING) return fail(inst, "fmi2DoStep", "initialize the FMU first");
-    if (!(communicationStepSize > 0.0)) return fail(inst, "fmi2DoStep", "the communication step must be > 0");
-    largest = inst->s.r[VR_RK4_STEP];
-    if (!(largest > 0.0)) return fail(inst, "fmi2DoStep", "the parameter rk4_step must be > 0");
-    n = (long)ceil(communicationStepSize / largest - 1e-9);
-    if (n < 1) n = 1;
-    h = communicationStepSize / (fmi2Real)n;
-    for (k = 0; k < N_INPUTS; k++) u0[k] = inst->s.r[INPUT_VR[k]];
-    for (k = 0; k < N_STATES; k++) x[k] = inst->s.r[STATE_VR[k]];
-    for (step = 0; step < n; step++) {
-        tau = h * (fmi2Real)step;
-        if (stage(inst, u0, tau, x, k1) != fmi2OK) goto failed;
-        for (k = 0; k < N_STATES; k++) xs[k] = x[k] + 0.5 * h * k1[k];
-        if (stage(inst, u0, tau + 0.5 * h, xs, k2) != fmi2OK) goto failed;
-        for (k = 0; k < N_STATES; k++) xs[k] = x[k] + 0.5 * h * k2[k];
-        if (stage(inst, u0, tau + 0.5 * h, xs, k3) != fmi2OK) goto failed;
-        for (k = 0; k < N_STATES; k++) xs[k] = x[k] + h * k3[k];
-        if (stage(inst, u0, tau + h, xs, k4) != fmi2OK) goto failed;
-        for (k = 0; k < N_STATES; k++) x[k] += h / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]);
+    for (k = 0; k < N_INPUTS; k++) e.u0[k] = inst->s.r[INPUT_VR[k]];
+    inst->s.time = currentCommunicationPoint;
+    if (snapshot_advance(&inst->s, communicationStepSize, extrapolate, &e, why, sizeof why, &failed_at) != 0) {
+        inst->s.phase = PHASE_ERROR;
+        logf_(inst, fmi2Error, "logStatusError", "fmi2DoStep: failed in the substep from t = %g: %s", failed_at, why);
+        return fmi2Error;
     }
-    for (k = 0; k < N_STATES; k++) inst->s.r[STATE_VR[k]] = x[k];
-    for (k = 0; k < N_INPUTS; k++) {
-        inst->s.r[INPUT_VR[k]] = u0[k] + inst->s.input_derivative[INPUT_VR[k]] * communicationStepSize;
-        inst->s.input_derivative[INPUT_VR[k]] = 0.0;
-    }
+    extrapolate(&inst->s, &e, communicationStepSize); /* the inputs hold their end-of-step values */
+    for (k = 0; k < N_INPUTS; k++) inst->s.input_derivative[INPUT_VR[k]] = 0.0;
     inst->s.dirty = 1;
-    inst->s.time = currentCommunicationPoint + communicationStepSize;
     return fmi2OK;
-failed:
-    inst->s.phase = PHASE_ERROR;
-    logf_(inst, fmi2Error, "logStatusError", "fmi2DoStep: failed in the substep from t = %g",
-          currentCommunicationPoint + tau);
-    return fmi2Error;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {

@@ -1,12 +1,47 @@
-"""Shared fixtures: the paper's networks simulated once per test session."""
+"""Shared fixtures: the paper's networks simulated once per test session, and the FMU tests' small network."""
 
 import pytest
 
-from afsmc_blocks import paper
+from afsmc_blocks import graph, paper
 from afsmc_blocks.controllers import ControllerSettings
+from afsmc_blocks.network import AgentSpec, build_network
+from afsmc_blocks.plants import rip
 from afsmc_blocks.simulate import simulate
 
 SYNC_HORIZON = 25.0  # SPEC §12: sweeps and the sign check use 25 s
+#: The FMU tests' native reference run: horizon, step (the FMUs' default rk4_step) and output spacing.
+FMI_HORIZON, FMI_DT, FMI_OUT = 1.6, 1e-3, 0.04
+
+
+def fmi_small_network(graph_=None, reference=(0.0,), settings=None):
+    """Three pendulums near upright, chain 1 -> 2 -> 3, T = 0.2 s (a mild transient)."""
+    agents = [AgentSpec(rip(), z) for z in ({"q1": 0.02, "q2": 0.01}, {"q1": -0.02, "q2": -0.01},
+                                            {"q1": 0.01, "q2": 0.02})]
+    return build_network(graph_ or graph.chain(3), agents, reference=list(reference), delay=0.2, settings=settings)
+
+
+@pytest.fixture(scope="session")
+def fmi_net():
+    return fmi_small_network()
+
+
+@pytest.fixture(scope="session")
+def fmi2_agents(tmp_path_factory, fmi_net):
+    """The small network's agents as FMI 2.0 FMUs (Model Exchange and Co-Simulation), built once."""
+    from afsmc_blocks.fmi import export_agents
+
+    return export_agents(fmi_net, tmp_path_factory.mktemp("fmi2_agents"))
+
+
+@pytest.fixture(scope="session")
+def fmi_native(fmi_net):
+    return simulate(fmi_net, FMI_HORIZON, dt=FMI_DT, output_step=FMI_OUT)
+
+
+@pytest.fixture(scope="session")
+def fmi_native_c1():
+    """The small network with the sliding gain c1 = 4.5 instead of 3 (0.4 s, output every 10 ms)."""
+    return simulate(fmi_small_network(settings=ControllerSettings(c1=4.5)), 0.4, dt=FMI_DT, output_step=0.01)
 
 
 @pytest.fixture(scope="session")

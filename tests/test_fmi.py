@@ -14,13 +14,16 @@ from types import SimpleNamespace
 import control as ct
 import numpy as np
 import pytest
+from conftest import FMI_DT, FMI_HORIZON, FMI_OUT, fmi_small_network
 from scipy.integrate import solve_ivp
 
-from afsmc_blocks import graph, paper
+from afsmc_blocks import paper
 from afsmc_blocks.cli import main
+from afsmc_blocks.controllers import ControllerSettings
 from afsmc_blocks.fmi import (
     CoSimulationFMU,
     FMUBlock,
+    FMUCallError,
     GUIDMismatchError,
     ModelDescriptionError,
     NotAnFMUError,
@@ -29,44 +32,36 @@ from afsmc_blocks.fmi import (
     UnsupportedFMIVersionError,
     build_delay_link,
     cosimulate,
-    export_agents,
     export_fmu,
     export_ssp,
     import_fmu,
     replace_blocks,
 )
 from afsmc_blocks.fmi.build import compile_binary, fmi_headers_dir, template_dir, zip_directory
-from afsmc_blocks.network import AgentSpec, build_network
+from afsmc_blocks.graph import graph_from_arrays
 from afsmc_blocks.plants import rip
 from afsmc_blocks.simulate import simulate
 
-HORIZON, DT, OUT = 1.6, 1e-3, 0.04
+HORIZON, DT, OUT = FMI_HORIZON, FMI_DT, FMI_OUT
 SCENARIO = Path(__file__).resolve().parents[1] / "diagrams" / "rip_paper.toml"
 RNG = np.random.default_rng(5)
 
 
-def small_network():
-    """Three pendulums near upright, chain 1 -> 2 -> 3, T = 0.2 s (a mild transient)."""
-    agents = [AgentSpec(rip(), z) for z in ({"q1": 0.02, "q2": 0.01}, {"q1": -0.02, "q2": -0.01},
-                                            {"q1": 0.01, "q2": 0.02})]
-    return build_network(graph.chain(3), agents, reference=[0.0], delay=0.2)
-
-
 @pytest.fixture(scope="session")
-def built(tmp_path_factory):
+def built(tmp_path_factory, fmi_net, fmi2_agents):
     folder = tmp_path_factory.mktemp("fmus")
-    net = small_network()
+    net = fmi_net
     quad = paper.quadrotor_network(model_parameters=paper.ROBUST_MODEL)
     return SimpleNamespace(
-        net=net, folder=folder, agents=export_agents(net, folder),
+        net=net, folder=folder, agents=fmi2_agents,
         plant=export_fmu(net, 2, folder / "plant2.fmu", kind="plant"),
         controller=export_fmu(net, 2, folder / "controller2.fmu", kind="controller"),
         quad_net=quad, quad=export_fmu(quad, 2, folder / "quad_agent2.fmu"))
 
 
 @pytest.fixture(scope="session")
-def native(built):
-    return simulate(built.net, HORIZON, dt=DT, output_step=OUT)
+def native(fmi_native):
+    return fmi_native
 
 
 def _all_fmus(built):
@@ -303,6 +298,90 @@ def test_fmpy_simulates_the_plant_fmu_like_scipy(built):
     np.testing.assert_allclose([cs[n][-1] for n in names], ref, rtol=1e-9, atol=1e-11)
 
 
+# ----------------------------------------------------------------------------- the controller's numbers
+
+
+#: Gains, reference and weights of agent 2 that differ from the exported ones (c1 3, c 3, gamma 1, x_d 0, a21 1, b2 0).
+TUNED = {"controller.c1": 4.5, "controller.c": 2.0, "controller.gamma": 0.7, "controller.reference[0]": 0.05,
+         "controller.a_from1": 1.7, "controller.pinning": 0.3}
+
+
+def tuned_network():
+    """The small network rebuilt natively with the numbers of :data:`TUNED`."""
+    links = graph_from_arrays([[0, 0, 0], [1.7, 0, 0], [0, 1, 0]], [1, 0.3, 0])
+    return fmi_small_network(links, reference=[0.05], settings=ControllerSettings(c1=4.5, c=2.0, gamma=0.7))
+
+
+def test_gains_reference_and_weights_are_tunable_parameters(built):
+    from fmpy import read_model_description
+
+    md = read_model_description(str(built.agents[2]))
+    by_name = {v.name: v for v in md.modelVariables}
+    settings = built.net.blocks["afsmc2"].afsmc_law.settings
+    for gain in ("c1", "c2", "c3", "c", "gamma", "gamma_f"):
+        v = by_name[f"controller.{gain}"]
+        assert (v.causality, v.variability, v.initial) == ("parameter", "tunable", "exact")
+        assert float(v.start) == getattr(settings, gain) and v.description
+    units = {n: by_name[f"controller.{n}"].unit for n in ("c1", "c2", "c3", "c", "gamma", "gamma_f")}
+    # RIP: x1 rad, x2 rad/s, x3 = tan q2 (1), x4 1/s, u rad/s2 (fmi/units.py derives the rest)
+    assert units == {"c1": "1/(s.rad)", "c2": "1/rad", "c3": "1/s", "c": "rad/s3", "gamma": "rad",
+                     "gamma_f": "rad/s4"}
+    assert by_name["controller.reference[0]"].unit == "rad" and by_name["controller.pinning"].unit == "1"
+    assert by_name["controller.a_from1"].variability == "tunable" and float(by_name["controller.a_from1"].start) == 1
+    assert by_name["controller.eta"].variability == "constant"  # informative: start.xi_hat* carry it
+    assert by_name["J2"].variability == "fixed" and by_name["start.q1"].variability == "fixed"
+    leader = {v.name for v in read_model_description(str(built.agents[1])).modelVariables}
+    assert "controller.pinning" in leader and not any(n.startswith("controller.a_from") for n in leader)
+
+
+def _worst_gap(block, net, rng, agent=2):
+    worst = 0.0
+    for _ in range(4):
+        z, xc = rng.uniform(-0.3, 0.3, 4), rng.normal(size=block.nstates - 4)
+        packets = rng.uniform(-0.3, 0.3, block.ninputs)
+        dx_native, y_native = _native_agent(net, agent, z, xc, packets)
+        x = np.concatenate([z, xc])
+        dx, y = block._rhs(0.3, x, packets), block._out(0.3, x, packets)
+        ref = np.array([y_native[label] for label in block.output_labels])
+        worst = max(worst, np.max(np.abs(dx - dx_native) / (1 + np.abs(dx_native))),
+                    np.max(np.abs(y - ref) / (1 + np.abs(ref))))
+    return worst
+
+
+def test_setting_and_tuning_the_controller_numbers_matches_native_blocks_with_them(built):
+    rng = np.random.default_rng(11)
+    native_tuned = tuned_network()
+    started = import_fmu(built.agents[2], name="agent2", parameters=TUNED)  # start values (fmi2SetReal)
+    assert _worst_gap(started, native_tuned, rng) < 1e-12
+    running = import_fmu(built.agents[2], name="agent2")
+    assert _worst_gap(running, built.net, rng) < 1e-12
+    assert _worst_gap(running, native_tuned, rng) > 1e-3  # the numbers matter
+    running.tune(TUNED)  # while running: event mode, fmi2SetReal, back to continuous time
+    assert _worst_gap(running, native_tuned, rng) < 1e-12
+    with pytest.raises(KeyError, match="not a tunable parameter"):
+        running.tune({"J2": 3e-4})
+    j2 = running._inst.variables["J2"]
+    with pytest.raises(FMUCallError, match="J2 cannot be set after initialization"):  # the binary refuses too
+        running._inst.set_value(j2, 3e-4)
+
+
+def test_fmpy_runs_the_cs_fmu_with_a_gain_set_like_the_native_engine_with_that_gain(built, fmi_native_c1):
+    from fmpy import simulate_fmu
+
+    # agent 1 is the leader (no inputs): fmpy's own master steps it alone; 10 ms steps of 10 RK4 substeps of 1 ms
+    names = ["x1[0]", "s[0]", "theta_hat_PB[0]"]
+    run = simulate_fmu(str(built.agents[1]), fmi_type="CoSimulation", stop_time=0.4, output_interval=0.01,
+                       start_values={"controller.c1": 4.5}, output=names)
+    expected = [fmi_native_c1["agent1_x1[0]"], fmi_native_c1["agent1_s[0]"],
+                fmi_native_c1["afsmc1_theta_hat_PB[0]"]]
+    rows = len(run)
+    for name, ref in zip(names, expected):
+        np.testing.assert_allclose(run[name], ref[:rows], rtol=1e-10, atol=1e-12)
+    default = simulate_fmu(str(built.agents[1]), fmi_type="CoSimulation", stop_time=0.4, output_interval=0.01,
+                           output=["s[0]"])
+    assert np.abs(default["s[0]"] - run["s[0]"]).max() > 1e-3
+
+
 # ----------------------------------------------------------------------------- a hand-written FMU
 
 HAND_HEADER = r"""
@@ -314,24 +393,24 @@ HAND_HEADER = r"""
 #define N_INPUTS 1
 #define N_DOMAIN 0
 #define VR_RK4_STEP 2
-static const fmi2Real START[N_REAL] = {4.0, 0.5, 1e-3, 0.0, 1.0, 0.0, 0, 0, 0, 0, 0};
+static const double START[N_REAL] = {4.0, 0.5, 1e-3, 0.0, 1.0, 0.0, 0, 0, 0, 0, 0};
 static const unsigned char CAUSALITY[N_REAL] = {VAR_PARAMETER, VAR_PARAMETER, VAR_PARAMETER, VAR_INPUT,
                                                 VAR_PARAMETER, VAR_PARAMETER, VAR_OTHER, VAR_OTHER,
                                                 VAR_OTHER, VAR_OTHER, VAR_OTHER};
 static const char *const NAMES[N_REAL] = {"k", "d", "rk4_step", "force", "body.x", "body.v", "der(body.x)",
                                           "der(body.v)", "position", "power", "unused"};
-static const fmi2ValueReference STATE_VR[N_STATES + 1] = {4, 5, 0};
-static const fmi2ValueReference DERIVATIVE_VR[N_STATES + 1] = {6, 7, 0};
-static const fmi2ValueReference INPUT_VR[N_INPUTS + 1] = {3, 0};
+static const unsigned int STATE_VR[N_STATES + 1] = {4, 5, 0};
+static const unsigned int DERIVATIVE_VR[N_STATES + 1] = {6, 7, 0};
+static const unsigned int INPUT_VR[N_INPUTS + 1] = {3, 0};
 static const char *const DOMAIN_MESSAGES[N_DOMAIN + 1] = {0};
-static void model_initialize(fmi2Real *r) { (void)r; }
-static void model_evaluate(fmi2Real *r) {
+static void model_initialize(double *r) { (void)r; }
+static void model_evaluate(double *r) {
     r[6] = r[5];
     r[7] = -r[0] * r[4] - r[1] * r[5] + r[3];
     r[8] = r[4];
     r[9] = r[3] * r[5];
 }
-static int model_domain_violation(const fmi2Real *r) { (void)r; return -1; }
+static int model_domain_violation(const double *r) { (void)r; return -1; }
 """
 
 HAND_XML = """<?xml version="1.0" encoding="UTF-8"?>
@@ -367,7 +446,8 @@ def hand_fmu(tmp_path_factory):
     root = tmp_path_factory.mktemp("hand")
     (root / "sources").mkdir()
     (root / "sources" / "model.h").write_text(HAND_HEADER)
-    shutil.copy(template_dir() / "fmi2_template.c", root / "sources")
+    for name in ("fmi2_template.c", "afsmc_runtime.h"):  # the runtime only: the model is the header above
+        shutil.copy(template_dir() / name, root / "sources")
     (root / "modelDescription.xml").write_text(HAND_XML)
     compile_binary(root / "sources" / "fmi2_template.c", root / "binaries" / "linux64" / "oscillator.so",
                    [root / "sources", fmi_headers_dir()])
@@ -432,8 +512,8 @@ def test_bad_and_hostile_fmus_raise_specific_errors(built, tmp_path):
             1).encode()}), ModelDescriptionError, "DTD"),
         (_rewrite(good, tmp_path / "fmi1.fmu", {"modelDescription.xml": xml.replace(
             'fmiVersion="2.0"', 'fmiVersion="1.0"').encode()}), UnsupportedFMIVersionError, "FMI 1.0"),
-        (_rewrite(good, tmp_path / "fmi3.fmu", {"modelDescription.xml": xml.replace(
-            'fmiVersion="2.0"', 'fmiVersion="3.0"').encode()}), UnsupportedFMIVersionError, "FMI 3.0"),
+        (_rewrite(good, tmp_path / "fmi4.fmu", {"modelDescription.xml": xml.replace(
+            'fmiVersion="2.0"', 'fmiVersion="4.0"').encode()}), UnsupportedFMIVersionError, "FMI 4.0"),
         (_rewrite(good, tmp_path / "win.fmu", drop=["binaries/"], extra=[("binaries/win64/rip_plant2.dll", b"MZ")]),
          PlatformBinaryError, "win64"),
         (_rewrite(good, tmp_path / "guid.fmu", {"modelDescription.xml": re_guid(xml).encode()}),

@@ -1,9 +1,10 @@
-"""Unit strings (afsmc_blocks.units) and the units on the plant definitions."""
+"""Unit strings (afsmc_blocks.units), the units on the plant definitions, and the derived controller units."""
 
 import dataclasses
 
 import pytest
 
+from afsmc_blocks.fmi.units import controller_units, unit_of
 from afsmc_blocks.plants import derive, get_plant, rip
 from afsmc_blocks.units import UnitError, combine, format_unit, parse_unit
 
@@ -41,6 +42,7 @@ def test_every_symbol_of_the_shipped_plants_has_a_unit(name):
     d = plant.definition
     named = [str(v) for group in (d.z, d.u, d.x, d.w) for v in group] + list(d.parameters)
     assert set(plant.units) == set(named)
+    assert all(unit_of(plant, f"{p}_hat") == unit_of(plant, p) for p in d.parameters)
 
 
 def test_units_are_checked_when_the_plant_is_derived():
@@ -50,4 +52,25 @@ def test_units_are_checked_when_the_plant_is_derived():
     with pytest.raises(ValueError, match="units names 'q9'"):
         derive(dataclasses.replace(d, units={"q9": "rad"}))
     bare = derive(dataclasses.replace(d, units={}))  # units are optional for a plant of your own
-    assert bare.missing_units()[:4] == ("q1", "p1", "q2", "p2")
+    assert bare.missing_units()[:4] == ("q1", "p1", "q2", "p2") and unit_of(bare, "q1") is None
+
+
+@pytest.mark.parametrize("name", PLANTS)
+def test_controller_units_make_the_law_homogeneous(name):
+    """Each term of s, of u and of the adaptation laws has one unit (SPEC §3-§5), whatever the plant."""
+    plant = get_plant(name)
+    u = controller_units(plant)
+
+    def p(key):
+        return parse_unit(u[key]) if key in u else parse_unit(unit_of(plant, key))
+
+    n, d = plant.n, plant.definition
+    x = [parse_unit(unit_of(plant, str(d.x[k * n]))) for k in range(4)]
+    second = {"s": 1}
+    for k in range(3):  # s = c1 e1 + c2 e2 + c3 e3 + e4
+        assert combine((p(f"c{k + 1}"), 1), (x[k], 1)) == x[3]
+    phi = combine((x[1], 1), (x[3], 1), (second, -2), (x[2], -1), (p("theta"), -1))  # df1/dx3 g
+    assert combine((phi, 1), (p("theta"), 1)) == combine((p("c"), 1), (x[3], 1)) == p("xi")  # Phi u_rb = c s + xi W
+    assert combine((p("gamma"), 1), (phi, 1), (x[3], 1)) == combine((p("theta"), 1), (second, -1))  # theta'
+    assert combine((p("gamma_f"), 1), (x[3], 1)) == combine((p("xi"), 1), (second, -1))  # xi'
+    assert u["reference"] == unit_of(plant, str(d.x[0])) and u["weight"] == "1"

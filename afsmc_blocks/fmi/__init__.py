@@ -1,11 +1,14 @@
-"""FMU export and import (FMI 2.0), and networked co-simulation of agent FMUs.
+"""FMU export and import (FMI 2.0 and 3.0), and networked co-simulation of agent FMUs.
 
 One concern per module, as in fmpy:
 
 * :mod:`.model` — an agent, its plant or its controller as FMI variables and equations, assembled
   from the symbolic definitions (no equation is restated);
-* :mod:`.codegen` — the C of those equations, printed by sympy (``C99CodePrinter`` after ``cse``);
-* :mod:`.description` — ``modelDescription.xml`` as typed data classes, with a complete ModelStructure;
+* :mod:`.codegen` — the C of those equations, printed by sympy (``C99CodePrinter`` after ``cse``),
+  one ``model.h`` for both FMI versions;
+* :mod:`.description` — ``modelDescription.xml`` (2.0 or 3.0) as typed data classes, with a complete
+  ModelStructure;
+* :mod:`.units` — units of the exported variables, from the plant definition and derived from it;
 * :mod:`.build` — gcc and zip; :mod:`.export` — :func:`export_fmu`;
 * :mod:`.archive` — safe opening of any FMU (zip-slip, version, platform checks);
 * :mod:`.importer` — :func:`import_fmu`: Model Exchange as a python-control block, Co-Simulation
@@ -14,8 +17,9 @@ One concern per module, as in fmpy:
 * :mod:`.cosim` — :func:`cosimulate`: every agent a Co-Simulation FMU, exact delays as buffers;
 * :mod:`.ssp` — :func:`export_ssp`: the whole network as an SSP 1.0 archive with delay-link FMUs.
 
-The generic FMI runtime (``fmi2_template.c``) lives in the repository's ``fmus/`` folder; built
-FMUs go to ``fmus/build/`` (ignored by git). Loading an FMU runs its native code.
+The generic FMI runtimes (``fmi2_template.c``, ``fmi3_template.c`` on ``afsmc_runtime.h``) live in the
+repository's ``fmus/`` folder; built FMUs go to ``fmus/build/`` (ignored by git). Loading an FMU runs
+its native code.
 """
 
 from .cosim import INTERPOLATIONS, cosimulate, export_agents
@@ -33,13 +37,13 @@ from .errors import (
     UnsafeArchiveError,
     UnsupportedFMIVersionError,
 )
-from .export import build_fmu, export_fmu
+from .export import build_fmu, export_fmu, fmi_version_of
 from .importer import CoSimulationFMU, FMUBlock, import_fmu
 from .model import KINDS, agent_model, controller_model, network_model, plant_model
 from .ssp import build_delay_link, export_ssp
 
-__all__ = ["export_fmu", "build_fmu", "import_fmu", "cosimulate", "export_agents", "replace_blocks", "export_ssp",
-           "build_delay_link", "FMUBlock",
+__all__ = ["export_fmu", "build_fmu", "fmi_version_of", "import_fmu", "cosimulate", "export_agents", "replace_blocks",
+           "export_ssp", "build_delay_link", "FMUBlock",
            "CoSimulationFMU", "agent_model", "plant_model", "controller_model", "network_model", "KINDS",
            "INTERFACES", "INTERPOLATIONS", "FMUError", "FMUBuildError", "NotAnFMUError", "UnsafeArchiveError",
            "ModelDescriptionError", "UnsupportedFMIVersionError", "PlatformBinaryError", "GUIDMismatchError",

@@ -8,16 +8,16 @@
   (:class:`~.errors.UnsafeArchiveError`, "zip-slip");
 * a missing, malformed or DTD-carrying ``modelDescription.xml``
   (:class:`~.errors.ModelDescriptionError`);
-* an FMI version other than 2.0 or an interface the FMU does not have
+* an FMI version other than 2.0 and 3.0 (3.0.x) or an interface the FMU does not have
   (:class:`~.errors.UnsupportedFMIVersionError`);
-* no binary for this platform (:class:`~.errors.PlatformBinaryError`).
+* no binary for this platform (:class:`~.errors.PlatformBinaryError`): ``binaries/linux64`` for FMI
+  2.0, ``binaries/x86_64-linux`` for FMI 3.0.
 
 Only then are the entries extracted, one by one, into a fresh temporary folder.
 """
 
 from __future__ import annotations
 
-import posixpath
 import re
 import shutil
 import stat
@@ -26,7 +26,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from .build import PLATFORM, SHARED_LIBRARY_SUFFIX
+from .build import PLATFORMS, binary_member
 from .errors import (
     ModelDescriptionError,
     NotAnFMUError,
@@ -39,7 +39,7 @@ __all__ = ["OpenedFMU", "open_fmu", "check_members", "MAX_EXTRACTED_BYTES", "SUP
 
 #: Refuse archives that would unpack to more than this (zip bombs).
 MAX_EXTRACTED_BYTES = 512 * 1024**2
-SUPPORTED_FMI_VERSIONS = ("2.0",)
+SUPPORTED_FMI_VERSIONS = ("2.0", "3.0")
 _INTERFACE_NAMES = {"me": "Model Exchange", "cs": "Co-Simulation"}
 
 
@@ -56,6 +56,8 @@ class OpenedFMU:
     model_description : fmpy.model_description.ModelDescription
     interface : str
         ``me`` or ``cs``.
+    fmi_version : str
+        ``"2.0"`` or ``"3.0"`` (a 3.0.x description counts as 3.0).
     model_identifier : str
     library : Path
         The shared library for this platform.
@@ -67,6 +69,7 @@ class OpenedFMU:
     interface: str
     model_identifier: str
     library: Path
+    fmi_version: str = "2.0"
 
     def cleanup(self) -> None:
         """Remove the extraction folder."""
@@ -123,6 +126,12 @@ def _version(data: bytes) -> str | None:
     return match.group(1).decode(errors="replace") if match else None
 
 
+def _supported(version: str) -> str | None:
+    """The supported version a ``fmiVersion`` attribute stands for (``3.0.2`` is 3.0), or None."""
+    match = re.fullmatch(r"(2\.0|3\.0)(\.\d+)?", version.strip())
+    return match.group(1) if match and (match.group(1) == "3.0" or not match.group(2)) else None
+
+
 def open_fmu(path, interface: str | None = None) -> OpenedFMU:
     """Check an FMU and extract it into a new temporary folder.
 
@@ -161,11 +170,12 @@ def open_fmu(path, interface: str | None = None) -> OpenedFMU:
         except KeyError:
             raw = b""
         version = _version(raw) if raw else None
-        if version is not None and version not in SUPPORTED_FMI_VERSIONS:
+        if version is not None and _supported(version) is None:
             raise UnsupportedFMIVersionError(f"{source}: FMI {version} is not supported; this importer reads FMI "
                                              f"{', '.join(SUPPORTED_FMI_VERSIONS)} FMUs")
         md = _read_description(archive, source, path)
-        if md.fmiVersion not in SUPPORTED_FMI_VERSIONS:
+        fmi_version = _supported(md.fmiVersion)
+        if fmi_version is None:
             raise UnsupportedFMIVersionError(f"{source}: FMI {md.fmiVersion} is not supported")
         available = {"me": md.modelExchange, "cs": md.coSimulation}
         chosen = interface or ("me" if md.modelExchange is not None else "cs")
@@ -174,12 +184,13 @@ def open_fmu(path, interface: str | None = None) -> OpenedFMU:
             raise UnsupportedFMIVersionError(f"{source}: has no {_INTERFACE_NAMES[chosen]} interface "
                                              f"(it has: {', '.join(have)})")
         identifier = available[chosen].modelIdentifier
-        member = posixpath.join("binaries", PLATFORM, identifier + SHARED_LIBRARY_SUFFIX)
+        member = binary_member(fmi_version, identifier)
         names = set(archive.namelist())
         if member not in names:
             platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2})
-            raise PlatformBinaryError(f"{source}: no binary {member} for this platform ({PLATFORM}); the FMU has "
-                                      f"binaries for: {', '.join(platforms) or 'no platform'}")
+            raise PlatformBinaryError(f"{source}: no binary {member} for this platform (FMI {fmi_version}: "
+                                      f"{PLATFORMS[fmi_version]}); the FMU has binaries for: "
+                                      f"{', '.join(platforms) or 'no platform'}")
         directory = Path(tempfile.mkdtemp(prefix="afsmc_fmu_"))
         try:
             root = directory.resolve()
@@ -197,4 +208,4 @@ def open_fmu(path, interface: str | None = None) -> OpenedFMU:
             shutil.rmtree(directory, ignore_errors=True)
             raise
     return OpenedFMU(path=path, directory=directory, model_description=md, interface=chosen,
-                     model_identifier=identifier, library=directory / member)
+                     model_identifier=identifier, library=directory / member, fmi_version=fmi_version)

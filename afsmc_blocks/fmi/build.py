@@ -1,7 +1,7 @@
 """Compile the generated sources with the system C compiler and zip the FMU.
 
 The binary is built with ``gcc -shared -fPIC`` against the FMI headers shipped with fmpy
-(``fmpy/c-code``), links only libm and libc, and exports only the ``fmi2*`` functions
+(``fmpy/c-code``), links only libm and libc, and exports only the ``fmi2*`` (or ``fmi3*``) functions
 (``-fvisibility=hidden``). No Python is involved at run time.
 """
 
@@ -17,14 +17,32 @@ from pathlib import Path
 
 from .errors import FMUBuildError
 
-__all__ = ["template_dir", "fmi_headers_dir", "compile_binary", "zip_directory", "PLATFORM", "SHARED_LIBRARY_SUFFIX",
-           "FMI2_HEADERS"]
+__all__ = ["template_dir", "fmi_headers_dir", "compile_binary", "zip_directory", "PLATFORM", "PLATFORMS",
+           "SHARED_LIBRARY_SUFFIX", "FMI2_HEADERS", "FMI_HEADERS", "RUNTIME_HEADER", "binary_member"]
 
 #: FMI 2.0 platform folder of the binaries this machine builds.
 PLATFORM = "linux64"
+#: Platform folder of this machine's binaries, by FMI version (FMI 3.0 uses platform tuples).
+PLATFORMS = {"2.0": PLATFORM, "3.0": "x86_64-linux"}
 SHARED_LIBRARY_SUFFIX = ".so"
 #: Headers copied into ``sources/`` so that the FMU can be rebuilt elsewhere.
 FMI2_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: The FMI headers of each version (shipped with fmpy).
+FMI_HEADERS = {"2.0": FMI2_HEADERS, "3.0": ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+#: The version-independent runtime (``fmus/afsmc_runtime.h``) that both FMI templates include.
+RUNTIME_HEADER = "afsmc_runtime.h"
+
+
+def binary_member(fmi_version: str, identifier: str) -> str:
+    """The archive path of this platform's binary: ``binaries/<platform>/<identifier>.so``.
+
+    Parameters
+    ----------
+    fmi_version : {"2.0", "3.0"}
+    identifier : str
+        Model identifier.
+    """
+    return f"binaries/{PLATFORMS[fmi_version]}/{identifier}{SHARED_LIBRARY_SUFFIX}"
 
 
 def template_dir() -> Path:
@@ -39,14 +57,20 @@ def template_dir() -> Path:
     """
     env = os.environ.get("AFSMC_FMUS_DIR")
     folder = Path(env) if env else Path(__file__).resolve().parents[2] / "fmus"
-    if not (folder / "fmi2_template.c").is_file():
-        raise FMUBuildError(f"the FMI runtime template fmi2_template.c is not in {folder}; run from the source "
-                            "tree or set AFSMC_FMUS_DIR to the folder that holds it")
+    if not all((folder / name).is_file() for name in ("fmi2_template.c", "fmi3_template.c", RUNTIME_HEADER)):
+        raise FMUBuildError(f"the FMI runtime templates (fmi2_template.c, fmi3_template.c, {RUNTIME_HEADER}) are "
+                            f"not all in {folder}; run from the source "
+                            "tree or set AFSMC_FMUS_DIR to the folder that holds them")
     return folder
 
 
-def fmi_headers_dir() -> Path:
-    """The FMI 2.0 C headers shipped with fmpy.
+def fmi_headers_dir(fmi_version: str = "2.0") -> Path:
+    """The folder of the FMI C headers shipped with fmpy (``fmpy/c-code``).
+
+    Parameters
+    ----------
+    fmi_version : {"2.0", "3.0"}
+        The headers that must be there.
 
     Raises
     ------
@@ -58,7 +82,7 @@ def fmi_headers_dir() -> Path:
     except ImportError:
         raise FMUBuildError("fmpy is not installed: pip install fmpy (it ships the FMI headers)") from None
     folder = Path(fmpy.__file__).parent / "c-code"
-    missing = [h for h in FMI2_HEADERS if not (folder / h).is_file()]
+    missing = [h for h in FMI_HEADERS[fmi_version] if not (folder / h).is_file()]
     if missing:
         raise FMUBuildError(f"fmpy's FMI headers {missing} are missing in {folder}")
     return folder

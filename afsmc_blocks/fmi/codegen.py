@@ -1,8 +1,10 @@
 """C code of an :class:`~afsmc_blocks.fmi.model.ExportModel`, printed by sympy.
 
-The generated ``model.h`` holds only what is specific to the model (see the header comment of
-``fmus/fmi2_template.c`` for the contract): sizes, start values, value-reference tables, and the
-three functions ``model_initialize``, ``model_evaluate`` and ``model_domain_violation``. Each
+The generated ``model.h`` holds only what is specific to the model (the contract is in
+``fmus/README.md``): sizes, start values, value-reference tables, and the three functions
+``model_initialize``, ``model_evaluate`` and ``model_domain_violation``. It is written in plain C
+types (``double``, ``unsigned int``), so the same header serves the FMI 2.0 and the FMI 3.0 runtime
+(``fmus/fmi2_template.c``, ``fmus/fmi3_template.c``, both through ``fmus/afsmc_runtime.h``). Each
 stage of the model's equations is reduced with common-subexpression elimination
 (:func:`sympy.cse`) and printed with :class:`sympy.printing.c.C99CodePrinter`; floating-point
 constants are printed with the shortest representation that reads back as the same double.
@@ -22,7 +24,15 @@ __all__ = ["generate_header", "GUID_PLACEHOLDER"]
 #: Stands for the GUID while the content hash that defines it is computed.
 GUID_PLACEHOLDER = "@GUID@"
 
-_CAUSALITY = {"parameter": "VAR_PARAMETER", "input": "VAR_INPUT"}
+
+
+def _causality(variable) -> str:
+    """The ``CAUSALITY[]`` code of a variable: what the runtime lets an importer set, and when."""
+    if variable.variability == "constant":
+        return "VAR_CONSTANT"
+    if variable.causality == "parameter":
+        return "VAR_TUNABLE" if variable.variability == "tunable" else "VAR_PARAMETER"
+    return "VAR_INPUT" if variable.causality == "input" else "VAR_OTHER"
 
 
 class _Printer(C99CodePrinter):
@@ -62,10 +72,10 @@ def _evaluate_body(model: ExportModel, printer: _Printer) -> list[str]:
         lines.append(f"    /* stage {s + 1} */")
         for k, (tsym, texpr) in enumerate(temps):
             names[tsym] = f"t{s}_{k}"
-            lines.append(f"    const fmi2Real t{s}_{k} = {printer.doprint(texpr)};")
+            lines.append(f"    const double t{s}_{k} = {printer.doprint(texpr)};")
         for (lhs, _), expr in zip(stage, reduced):
             cname, count = f"v{count}", count + 1
-            lines.append(f"    const fmi2Real {cname} = {printer.doprint(expr)};  /* {lhs} */")
+            lines.append(f"    const double {cname} = {printer.doprint(expr)};  /* {lhs} */")
             names[lhs] = cname
     lines.append("    /* outputs and derivatives */")
     for name, sym in model.targets.items():
@@ -90,7 +100,7 @@ def generate_header(model: ExportModel, identifier: str, guid: str = GUID_PLACEH
     Returns
     -------
     str
-        C source, to be included by ``fmus/fmi2_template.c``.
+        C source, included (through ``fmus/afsmc_runtime.h``) by the FMI 2.0 and FMI 3.0 runtimes alike.
     """
     printer = _Printer({})
     variables = model.variables
@@ -109,26 +119,25 @@ def generate_header(model: ExportModel, identifier: str, guid: str = GUID_PLACEH
         f"#define N_DOMAIN {len(model.domain)}",
         f"#define VR_RK4_STEP {model.index['rk4_step']}",
         "",
-        _table("fmi2Real", "START", "N_REAL",
+        _table("double", "START", "N_REAL",
                [f"{repr(float(v.start)) if v.start is not None else '0.0'} /* {v.name} */" for v in variables]),
         _table("unsigned char", "CAUSALITY", "N_REAL",
-               ["VAR_CONSTANT" if v.variability == "constant" else _CAUSALITY.get(v.causality, "VAR_OTHER")
-                for v in variables]),
+               [_causality(v) for v in variables]),
         _table("char *const", "NAMES", "N_REAL", [_c_string(v.name) for v in variables]),
-        _table("fmi2ValueReference", "STATE_VR", "N_STATES + 1", [str(model.index[s]) for s in states]),
-        _table("fmi2ValueReference", "DERIVATIVE_VR", "N_STATES + 1", [str(model.index[d]) for d in derivatives]),
-        _table("fmi2ValueReference", "INPUT_VR", "N_INPUTS + 1", [str(model.index[u]) for u in inputs]),
+        _table("unsigned int", "STATE_VR", "N_STATES + 1", [str(model.index[s]) for s in states]),
+        _table("unsigned int", "DERIVATIVE_VR", "N_STATES + 1", [str(model.index[d]) for d in derivatives]),
+        _table("unsigned int", "INPUT_VR", "N_INPUTS + 1", [str(model.index[u]) for u in inputs]),
         _table("char *const", "DOMAIN_MESSAGES", "N_DOMAIN + 1",
                [_c_string(f"|{state}| reached {limit:.6g} ({why})") for state, limit, why in model.domain]),
-        "static void model_initialize(fmi2Real *r) {",
+        "static void model_initialize(double *r) {",
         *[f"    r[{model.index[s]}] = r[{model.index[p]}];  /* {s} = {p} */" for s, p in model.starts.items()],
         "}",
         "",
-        "static void model_evaluate(fmi2Real *r) {",
+        "static void model_evaluate(double *r) {",
         *_evaluate_body(model, printer),
         "}",
         "",
-        "static int model_domain_violation(const fmi2Real *r) {",
+        "static int model_domain_violation(const double *r) {",
         *[f"    if (!(fabs(r[{model.index[state]}]) < {limit!r})) return {k};"
           for k, (state, limit, _) in enumerate(model.domain)],
         "    (void)r;",

@@ -1,14 +1,15 @@
 """Networked co-simulation: every agent a Co-Simulation FMU, exact delays as buffers between them.
 
-:func:`cosimulate` exports each agent of a network (plant + AFSMC) as an FMI 2.0 FMU
+:func:`cosimulate` exports each agent of a network (plant + AFSMC) as an FMI 2.0 (or 3.0) FMU
 (:func:`~afsmc_blocks.fmi.export_fmu`), loads them as :class:`~afsmc_blocks.fmi.importer.CoSimulationFMU`
 and steps them all on one communication grid ``t_n = n H`` (Jacobi: every FMU steps from the
 same data). A link ``j -> i`` with delay ``T = m H`` is a buffer of agent ``j``'s packets at the
 communication points: over ``[t_n, t_n + H]`` agent ``i`` receives ``P_j(t - T)``, whose values at
 both ends, ``P_j(t_{n-m})`` and ``P_j(t_{n-m+1})``, are already known when ``m >= 1``. The master
-passes the value and the slope (``fmi2SetRealInputDerivatives``), so the FMU sees the delayed
-packet interpolated linearly: the error is O(H^2) and shrinks with the communication step
-(``interpolation="hold"`` gives O(H)). Before ``t = 0`` the history is the packet at ``t = 0``,
+passes the value and the slope (FMI 2.0: ``fmi2SetRealInputDerivatives``; FMI 3.0: the FMU's
+intermediate updates, where the master sets the interpolated inputs at each internal stage), so the
+FMU sees the delayed packet interpolated linearly: the error is O(H^2) and shrinks with the
+communication step (``interpolation="hold"`` gives O(H)). Before ``t = 0`` the history is the packet at ``t = 0``,
 found by the same fixed point as the native engine (SPEC §10). Links with ``T = 0`` are held
 over the step and resolved by fixed-point passes at each communication point.
 """
@@ -26,7 +27,7 @@ from ..errors import AlgebraicLoopError, DelayError, SimulationDivergedError
 from ..network import AGENT_SIGNALS, Network
 from ..simulate import SimulationResult
 from .errors import FMUBuildError, FMUCallError
-from .export import default_build_dir, export_fmu
+from .export import default_build_dir, export_fmu, fmi_version_of
 from .importer import CoSimulationFMU, import_fmu
 
 __all__ = ["cosimulate", "export_agents", "INTERPOLATIONS"]
@@ -35,17 +36,18 @@ __all__ = ["cosimulate", "export_agents", "INTERPOLATIONS"]
 INTERPOLATIONS = ("linear", "hold")
 
 
-def export_agents(network: Network, directory=None, *, rk4_step: float = 1e-3) -> dict[int, Path]:
+def export_agents(network: Network, directory=None, *, rk4_step: float = 1e-3, fmi_version=2) -> dict[int, Path]:
     """Export every agent of a network as an FMU (Model Exchange and Co-Simulation).
 
     Parameters
     ----------
     network : Network
     directory : path-like, optional
-        Where to write ``<plant>_agent<i>.fmu``; default ``fmus/build/`` of the source tree
-        (identical FMUs are reused, not rebuilt).
+        Where to write ``<plant>_agent<i>.fmu`` (FMI 3.0: ``<plant>_agent<i>_fmi3.fmu``); default
+        ``fmus/build/`` of the source tree (identical FMUs are reused, not rebuilt).
     rk4_step : float
         Default of each FMU's ``rk4_step`` parameter.
+    fmi_version : {2, 3}
 
     Returns
     -------
@@ -57,10 +59,12 @@ def export_agents(network: Network, directory=None, *, rk4_step: float = 1e-3) -
         except FMUBuildError:
             directory = Path(tempfile.mkdtemp(prefix="afsmc_cosim_"))
     directory = Path(directory)
+    suffix = "_fmi3" if fmi_version_of(fmi_version) == "3.0" else ""
     out = {}
     for i in range(1, network.n_agents + 1):
         plant = network.agents[i - 1].plant.name
-        out[i] = export_fmu(network, i, directory / f"{plant}_agent{i}.fmu", kind="agent", rk4_step=rk4_step)
+        out[i] = export_fmu(network, i, directory / f"{plant}_agent{i}{suffix}.fmu", kind="agent", rk4_step=rk4_step,
+                            fmi_version=fmi_version)
     return out
 
 
@@ -133,7 +137,7 @@ def _record_labels(network: Network, fmus: dict[int, CoSimulationFMU]):
 
 def cosimulate(network: Network, t_final: float, *, communication_step: float = 0.01, rk4_step: float | None = None,
                output_step: float | None = None, interpolation: str = "linear", fmu_dir=None,
-               fmus: dict[int, Path] | None = None) -> SimulationResult:
+               fmus: dict[int, Path] | None = None, fmi_version=2) -> SimulationResult:
     """Co-simulate a network with one Co-Simulation FMU per agent and exact-delay buffers between them.
 
     Parameters
@@ -153,7 +157,9 @@ def cosimulate(network: Network, t_final: float, *, communication_step: float = 
     fmu_dir : path-like, optional
         Where :func:`export_agents` writes the FMUs (default ``fmus/build/``).
     fmus : dict agent -> path, optional
-        Already exported agent FMUs (skips the export).
+        Already exported agent FMUs (skips the export; FMI 2.0 and 3.0 FMUs alike).
+    fmi_version : {2, 3}
+        FMI version of the FMUs :func:`export_agents` writes when ``fmus`` is not given.
 
     Returns
     -------
@@ -184,7 +190,7 @@ def cosimulate(network: Network, t_final: float, *, communication_step: float = 
     for link, T in network.delays.items():
         _steps_of(T, h, link)
     rk4 = min(h, 1e-3) if rk4_step is None else float(rk4_step)
-    paths = fmus or export_agents(network, fmu_dir, rk4_step=rk4)
+    paths = fmus or export_agents(network, fmu_dir, rk4_step=rk4, fmi_version=fmi_version)
     n_steps = max(1, math.ceil(t_final / h - 1e-9))
     stride = 1 if output_step is None else max(1, int(round(output_step / h)))
     loaded: dict[int, CoSimulationFMU] = {}

@@ -39,11 +39,13 @@ class PlatformBinaryError(FMUError):
 
 
 class GUIDMismatchError(FMUError):
-    """The binary refused to instantiate because its GUID differs from the model description's."""
+    """The binary refused to instantiate because its GUID (FMI 3.0: instantiationToken) differs from the model
+    description's."""
 
 
 class FMUInstantiationError(FMUError):
-    """``fmi2Instantiate`` returned NULL for another reason (the FMU's log is in the message)."""
+    """``fmi2Instantiate`` or ``fmi3Instantiate*`` returned NULL for another reason (the FMU's log is in the
+    message)."""
 
 
 class FMUCallError(FMUError):

@@ -1,9 +1,11 @@
-"""Export an agent, its plant or its controller as a standalone FMI 2.0 FMU.
+"""Export an agent, its plant or its controller as a standalone FMI 2.0 or FMI 3.0 FMU.
 
 The FMU holds Model Exchange and Co-Simulation in one binary, compiled from C that sympy
-printed from the symbolic definitions (:mod:`.codegen`) plus the generic runtime
-``fmus/fmi2_template.c``. ``sources/`` carries everything needed to rebuild it elsewhere
-(``gcc -shared -fPIC sources/fmi2_template.c -lm``).
+printed from the symbolic definitions (:mod:`.codegen`, one ``model.h`` for both versions) plus
+the generic runtime of the version, ``fmus/fmi2_template.c`` or ``fmus/fmi3_template.c`` (both on
+``fmus/afsmc_runtime.h``). ``sources/`` carries everything needed to rebuild it elsewhere
+(``gcc -shared -fPIC -Isources sources/fmi2_template.c -lm``; FMI 3.0 also describes it in
+``sources/buildDescription.xml``).
 
 The GUID is a hash of the sources and the model description, so exporting the same model
 twice gives the same FMU; an existing FMU with the same GUID is reused, not rebuilt.
@@ -23,19 +25,19 @@ from pathlib import Path
 
 from ..network import Network
 from .build import (
-    FMI2_HEADERS,
-    PLATFORM,
-    SHARED_LIBRARY_SUFFIX,
+    FMI_HEADERS,
+    RUNTIME_HEADER,
+    binary_member,
     compile_binary,
     fmi_headers_dir,
     template_dir,
     zip_directory,
 )
 from .codegen import GUID_PLACEHOLDER, generate_header
-from .description import INTERFACES, describe
+from .description import FMI_VERSIONS, INTERFACES, describe
 from .model import ExportModel, network_model
 
-__all__ = ["export_fmu", "build_fmu", "BuildReport", "default_build_dir"]
+__all__ = ["export_fmu", "build_fmu", "BuildReport", "default_build_dir", "fmi_version_of"]
 
 _IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
@@ -76,17 +78,36 @@ def _interfaces(interfaces: Sequence[str]) -> tuple[str, ...]:
     return chosen
 
 
+def fmi_version_of(fmi_version) -> str:
+    """``"2.0"`` or ``"3.0"`` from ``2``, ``"2"``, ``"2.0"``, ``3`` ...
+
+    Parameters
+    ----------
+    fmi_version : int or str
+
+    Raises
+    ------
+    ValueError
+        For any other version.
+    """
+    text = str(fmi_version).strip()
+    version = {"2": "2.0", "3": "3.0"}.get(text, text)
+    if version not in FMI_VERSIONS:
+        raise ValueError(f"FMI version {fmi_version!r} cannot be exported; choose 2 or 3")
+    return version
+
+
 def _existing_guid(path: Path) -> str | None:
     try:
         with zipfile.ZipFile(path) as zf:
             text = zf.read("modelDescription.xml").decode()
     except (OSError, KeyError, zipfile.BadZipFile, UnicodeDecodeError):
         return None
-    match = re.search(r'\sguid="([^"]+)"', text)
+    match = re.search(r'\s(?:guid|instantiationToken)="([^"]+)"', text)
     return match.group(1) if match else None
 
 
-def build_fmu(model: ExportModel, path=None, *, interfaces: Sequence[str] = INTERFACES,
+def build_fmu(model: ExportModel, path=None, *, interfaces: Sequence[str] = INTERFACES, fmi_version="2",
               identifier: str | None = None, stop_time: float = 10.0, compiler: str | None = None) -> BuildReport:
     """Generate, compile and zip an FMU for an :class:`~afsmc_blocks.fmi.model.ExportModel`.
 
@@ -99,6 +120,8 @@ def build_fmu(model: ExportModel, path=None, *, interfaces: Sequence[str] = INTE
         The ``.fmu`` to write; default ``fmus/build/<identifier>.fmu``.
     interfaces : sequence of {"me", "cs"}
         Model Exchange, Co-Simulation or both (one binary serves both).
+    fmi_version : {2, 3}
+        FMI 2.0 or FMI 3.0 (same generated model code, the runtime of that version).
     identifier : str, optional
         FMI model identifier (a C identifier); default: the model's name.
     stop_time : float
@@ -115,40 +138,47 @@ def build_fmu(model: ExportModel, path=None, *, interfaces: Sequence[str] = INTE
     FMUBuildError
         If the compiler or the FMI headers are missing, or compilation fails.
     ValueError
-        For a bad identifier or interface list.
+        For a bad identifier, interface list or FMI version.
     """
     chosen = _interfaces(interfaces)
+    version = fmi_version_of(fmi_version)
+    template_name = f"fmi{version[0]}_template.c"
     identifier = identifier or re.sub(r"\W", "_", model.name)
     if not _IDENTIFIER.match(identifier):
         raise ValueError(f"model identifier '{identifier}' must be a C identifier (letters, digits, _)")
     path = Path(path) if path is not None else default_build_dir() / f"{identifier}.fmu"
-    template = (template_dir() / "fmi2_template.c").read_text()
+    template = (template_dir() / template_name).read_text()
+    runtime = (template_dir() / RUNTIME_HEADER).read_text()
     header = generate_header(model, identifier, GUID_PLACEHOLDER)
-    xml = describe(model, identifier=identifier, guid=GUID_PLACEHOLDER, interfaces=chosen,
-                   stop_time=stop_time).to_xml()
-    digest = hashlib.sha256("\0".join((identifier, template, header, xml)).encode()).digest()
+    md = describe(model, identifier=identifier, guid=GUID_PLACEHOLDER, interfaces=chosen, stop_time=stop_time,
+                  source_files=(template_name,), fmi_version=version)
+    xml = md.to_xml()
+    digest = hashlib.sha256("\0".join((identifier, template, runtime, header, xml)).encode()).digest()
     guid = "{" + str(uuid.UUID(bytes=digest[:16], version=5)) + "}"
     if path.is_file() and _existing_guid(path) == guid:
         return BuildReport(path, guid, identifier, 0.0, True)
-    headers = fmi_headers_dir()
+    headers = fmi_headers_dir(version)
     with tempfile.TemporaryDirectory(prefix="afsmc_fmu_build_") as tmp:
         root = Path(tmp)
         sources = root / "sources"
         sources.mkdir()
         (sources / "model.h").write_text(header.replace(GUID_PLACEHOLDER, guid))
-        (sources / "fmi2_template.c").write_text(template)
-        for name in FMI2_HEADERS:
+        (sources / template_name).write_text(template)
+        (sources / RUNTIME_HEADER).write_text(runtime)
+        for name in FMI_HEADERS[version]:
             shutil.copy(headers / name, sources / name)
+        if version == "3.0":
+            (sources / "buildDescription.xml").write_text(md.build_description_xml())
         (root / "modelDescription.xml").write_text(xml.replace(GUID_PLACEHOLDER, guid))
-        binary = root / "binaries" / PLATFORM / f"{identifier}{SHARED_LIBRARY_SUFFIX}"
-        seconds = compile_binary(sources / "fmi2_template.c", binary, [sources], compiler=compiler)
+        binary = root / binary_member(version, identifier)
+        seconds = compile_binary(sources / template_name, binary, [sources], compiler=compiler)
         zip_directory(root, path)
     return BuildReport(path, guid, identifier, seconds, False)
 
 
 def export_fmu(network: Network, agent: int, path=None, *, kind: str = "agent",
-               interfaces: Sequence[str] = INTERFACES, rk4_step: float = 1e-3, identifier: str | None = None,
-               stop_time: float = 10.0) -> Path:
+               interfaces: Sequence[str] = INTERFACES, fmi_version=2, rk4_step: float = 1e-3,
+               identifier: str | None = None, stop_time: float = 10.0) -> Path:
     """Export one agent of a network (or its plant, or its controller) as a standalone FMU.
 
     Parameters
@@ -164,7 +194,9 @@ def export_fmu(network: Network, agent: int, path=None, *, kind: str = "agent",
         Plant + AFSMC (states: plant states, ``theta_hat``, ``xi_hat``; inputs: the delayed
         neighbour packets), the plant alone (input ``u``) or the controller alone.
     interfaces : sequence of {"me", "cs"}
-        FMI 2.0 Model Exchange, Co-Simulation, or both (default).
+        Model Exchange, Co-Simulation, or both (default).
+    fmi_version : {2, 3}
+        FMI 2.0 (default) or FMI 3.0.
     rk4_step : float
         Default of the parameter ``rk4_step``: the largest internal RK4 step of ``fmi2DoStep``.
     identifier : str, optional
@@ -179,9 +211,12 @@ def export_fmu(network: Network, agent: int, path=None, *, kind: str = "agent",
 
     Notes
     -----
-    Gains, reference, pinning and adjacency weights are compiled in (the modelDescription lists
-    them as constants ``controller.*``); plant parameters (true ``<p>`` and assumed ``<p>_hat``),
-    start states ``start.<state>`` and ``rk4_step`` are parameters.
+    Parameters with start values, units and descriptions: the plant's true ``<p>`` and assumed
+    ``<p>_hat`` values, the start states ``start.<state>`` and ``rk4_step`` (fixed), and the
+    controller's gains ``controller.c1 .. controller.gamma_f``, reference ``controller.reference[k]``,
+    pinning ``controller.pinning`` and adjacency weights ``controller.a_from<j>`` (tunable: they can
+    also be changed while the FMU runs). Which links exist and whether the agent is a leader are
+    fixed at export.
 
     Examples
     --------
@@ -193,4 +228,5 @@ def export_fmu(network: Network, agent: int, path=None, *, kind: str = "agent",
         raise ValueError(f"rk4_step must be > 0 seconds, got {rk4_step}")
     model = network_model(network, agent, kind, rk4_step=rk4_step)
     identifier = identifier or f"{network.agents[agent - 1].plant.name}_{kind}{agent}"
-    return build_fmu(model, path, interfaces=interfaces, identifier=identifier, stop_time=stop_time).path
+    return build_fmu(model, path, interfaces=interfaces, fmi_version=fmi_version, identifier=identifier,
+                     stop_time=stop_time).path

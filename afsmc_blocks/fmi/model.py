@@ -12,7 +12,13 @@ Naming (FMI "structured" convention): inputs ``from<j>.<field>[k]`` (the delayed
 neighbour ``j``), ``u[k]`` (plant) or ``x1[k]``.. ``w[j]`` (controller); outputs ``x1[k]``..``x4[k]``,
 ``w[j]``, ``u[k]``, ``f1[k]``, ``Jf[k]``, ``s[k]``, ``e1[k]``..``e4[k]`` (the names of the
 diagram's per-agent signals); parameters ``<p>`` (true) and ``<p>_hat`` (assumed), ``start.<state>``
-and ``rk4_step``; the controller's design values are constants ``controller.<gain>``.
+and ``rk4_step`` (fixed), and the controller's numbers (tunable: they may change while the FMU runs)
+``controller.<gain>`` (``c1 c2 c3 c gamma gamma_f``), ``controller.reference[k]``,
+``controller.a_from<j>`` and ``controller.pinning``. The law keeps them as symbols
+(:func:`~afsmc_blocks.symbolic.symbolic_law` with ``free=``), so the C reads them at run time. Which
+neighbours exist and whether the agent is a leader are fixed at export (they shape the law).
+Units come from the plant definition; those of the controller's numbers are derived from them
+(:mod:`.units`).
 """
 
 from __future__ import annotations
@@ -26,8 +32,8 @@ import sympy as sp
 from ..controllers import PACKET_FIELDS, ControllerSettings, controller_state_names, initial_controller_state
 from ..network import AgentSpec, Network
 from ..plants.base import Plant
-from ..symbolic import symbolic_law
-from .units import unit_of
+from ..symbolic import FREE_GROUPS, symbolic_law
+from .units import controller_units, per_second, unit_of
 
 __all__ = ["Variable", "ExportModel", "KINDS", "plant_model", "controller_model", "agent_model", "network_model"]
 
@@ -47,7 +53,7 @@ class Variable:
     name : str
         Structured FMI name.
     causality : {"parameter", "input", "output", "local"}
-    variability : {"fixed", "continuous", "constant"}
+    variability : {"fixed", "tunable", "continuous", "constant"}
     initial : {"exact", "calculated"} or None
     start : float or None
         Start value (required for ``initial="exact"`` and inputs).
@@ -133,10 +139,34 @@ class ExportModel:
         Computed from the free symbols of the equations, through the stages.
         """
         by_symbol = {sym: {name} for name, sym in self.symbols.items()}
+        seen: dict = {}
         for stage in self.stages:
             for lhs, rhs in stage:
-                by_symbol[lhs] = set().union(*(by_symbol.get(s, set()) for s in rhs.free_symbols))
+                by_symbol[lhs] = set().union(*(by_symbol.get(s, set()) for s in _free_symbols(rhs, seen)))
         return {name: by_symbol[sym] for name, sym in self.targets.items()}
+
+
+def _free_symbols(expr: sp.Expr, seen: dict) -> frozenset:
+    """``expr.free_symbols``, visiting each distinct subexpression once (``seen`` carries over between calls).
+
+    The law's expressions share large subtrees (the fuzzy basis appears in every output); sympy's
+    own ``free_symbols`` walks every occurrence.
+    """
+    stack = [(expr, False)]
+    while stack:
+        node, expanded = stack.pop()
+        if node in seen:
+            continue
+        if isinstance(node, sp.Symbol):
+            seen[node] = frozenset((node,))
+        elif not node.args:
+            seen[node] = frozenset()
+        elif expanded:
+            seen[node] = frozenset().union(*(seen[a] for a in node.args))
+        else:
+            stack.append((node, True))
+            stack.extend((a, False) for a in node.args if a not in seen)
+    return seen[expr]
 
 
 def _real(name, causality, variability, initial, start, description, unit=None, derivative_of=None) -> Variable:
@@ -175,7 +205,8 @@ class _Builder:
                  start_symbol)
         self.add("state", _real(name, "local", "continuous", "calculated", None, description, unit), symbol)
         self.add("derivative", _real(f"der({name})", "local", "continuous", "calculated", None,
-                                     f"time derivative of {name}", _per_second(unit), derivative_of=name))
+                                     f"time derivative of {name}", per_second(self.plant, unit),
+                                     derivative_of=name))
         self.starts[name] = start_name
 
     def output(self, name: str, description: str, unit: str | None = None) -> None:
@@ -189,10 +220,6 @@ class _Builder:
         domain = [(b.state, b.limit, b.why) for b in self.plant.definition.domain]
         return ExportModel(kind=kind, name=name, description=description, variables=variables,
                            symbols=self.symbols, stages=stages, targets=targets, starts=self.starts, domain=domain)
-
-
-def _per_second(unit: str | None) -> str | None:
-    return {"rad": "rad/s", "m": "m/s", "rad/s": "rad/s2", "m/s": "m/s2", "1": "1/s"}.get(unit) if unit else None
 
 
 def _check_distinct(*groups: Sequence[sp.Symbol]) -> None:
@@ -250,38 +277,63 @@ def _plant_outputs(b: _Builder, plant: Plant) -> dict[str, sp.Symbol]:
     return targets
 
 
+def _packet_unit(plant: Plant, fld: str, c: int) -> str | None:
+    """Unit of a packet field: ``x1``, ``x2`` as the plant's levels, ``f1 = x2'``, ``Jf = f1'``, ``s`` as ``x4``."""
+    level = {"x1": 0, "x2": 1, "f1": 1, "Jf": 1, "s": 3}[fld]
+    unit = unit_of(plant, str(plant.definition.x[level * plant.n + c]))
+    for _ in range({"f1": 1, "Jf": 2}.get(fld, 0)):
+        unit = per_second(plant, unit)
+    return unit
+
+
 def _law_inputs(b: _Builder, law, plant: Plant) -> None:
     n = plant.n
     for j in sorted(law.packets):
         for sym, (fld, c) in zip(law.packets[j], [(f, c) for f in PACKET_FIELDS for c in range(n)]):
             b.add("input", _real(f"from{j}.{fld}[{c}]", "input", "continuous", None, 0.0,
-                                 f"{_PACKET_DESCRIPTIONS[fld]} of agent {j}, channel {c}, as received (delayed)"), sym)
+                                 f"{_PACKET_DESCRIPTIONS[fld]} of agent {j}, channel {c}, as received (delayed)",
+                                 _packet_unit(plant, fld, c)), sym)
 
 
 def _law_states(b: _Builder, law, plant: Plant, settings: ControllerSettings) -> None:
     names = controller_state_names(plant.n, settings.basis)
     starts = initial_controller_state(plant.n, settings)
+    units = controller_units(plant, settings.phi_mode)
     for name, sym, start in zip(names, [*law.theta, *law.xi], starts):
         what = "fuzzy consequent theta_hat" if name.startswith("theta") else "robust-gain consequent xi_hat"
-        b.state(name, sym, start, f"adaptive {what} (eq. 23/24)", None)
+        b.state(name, sym, start, f"adaptive {what} (eq. 23/24)", units["theta" if name.startswith("theta") else "xi"])
 
 
-def _law_constants(b: _Builder, settings: ControllerSettings, neighbours: Mapping[int, float], pinning: float,
-                   reference: Sequence[float]) -> None:
-    gains = {"c1": "sliding gain c1", "c2": "sliding gain c2", "c3": "sliding gain c3", "c": "robust gain c",
-             "gamma": "adaptation gain Gamma = gamma I", "gamma_f": "adaptation gain F = gamma_f I",
-             "eta": "amplitude of the approximated sign (xi_hat(0) = eta sign(c_r))"}
-    for key, what in gains.items():
-        b.add("constant", _real(f"controller.{key}", "local", "constant", "exact", getattr(settings, key),
-                                f"{what} (fixed at export)"))
-    b.add("constant", _real("controller.pinning", "local", "constant", "exact", pinning,
-                            "pinning gain b_i (fixed at export)"))
-    for j, a in sorted(neighbours.items()):
-        b.add("constant", _real(f"controller.a_from{j}", "local", "constant", "exact", a,
-                                f"adjacency weight a_ij of the link from agent {j} (fixed at export)"))
-    for c, r in enumerate(reference):
-        b.add("constant", _real(f"controller.reference[{c}]", "local", "constant", "exact", r,
-                                f"desired value x_d, channel {c} (fixed at export; its derivatives are 0)"))
+_GAINS = {"c1": "sliding gain c1 (s = c1 e1 + c2 e2 + c3 e3 + e4)", "c2": "sliding gain c2", "c3": "sliding gain c3",
+          "c": "robust gain c", "gamma": "adaptation gain Gamma = gamma I (eq. 23)",
+          "gamma_f": "adaptation gain F = gamma_f I (eq. 24)"}
+
+
+def _law_parameters(b: _Builder, law, plant: Plant, settings: ControllerSettings) -> None:
+    """The numbers the law keeps as symbols, as tunable parameters (only those the equations use).
+
+    Order: gains, reference, pinning, adjacency weights.
+    """
+    seen: dict = {}
+    used = set().union(*(_free_symbols(e, seen) for e in [*law.u, *law.packet, *law.e, *law.dtheta, *law.dxi]))
+    units = controller_units(plant, settings.phi_mode)
+    named = {f"gain_{gain}": (f"controller.{gain}", what, units[gain]) for gain, what in _GAINS.items()}
+    for c in range(plant.n):
+        named[f"ref_{c}"] = (f"controller.reference[{c}]", f"desired value x_d of x1, channel {c} (the law takes "
+                             "its derivatives as 0: a change is a step)", unit_of(plant, str(plant.definition.x[c])))
+    named["b_pin"] = ("controller.pinning", "pinning gain b_i (whether the agent is a leader is fixed at export)",
+                      units["weight"])
+    for j in sorted(law.packets):
+        named[f"a_{j}"] = (f"controller.a_from{j}", f"adjacency weight a_ij of the link from agent {j} (> 0: the "
+                           "links are fixed at export)", units["weight"])
+    values = {str(sym): (sym, value) for sym, value in law.constants.items()}
+    for key, (fmu_name, what, unit) in named.items():
+        if key in values and values[key][0] in used:
+            sym, value = values[key]
+            b.add("parameter", _real(fmu_name, "parameter", "tunable", "exact", value, what, unit), sym)
+    b.add("constant", _real("controller.eta", "local", "constant", "exact", settings.eta,
+                            "amplitude of the approximated sign: the start values start.xi_hat* are eta sign(c_r) "
+                            "(informative; set those to change it)", units["eta"]))
 
 
 def _law_outputs(b: _Builder, law, plant: Plant, with_u: bool) -> dict[str, sp.Symbol]:
@@ -293,11 +345,13 @@ def _law_outputs(b: _Builder, law, plant: Plant, with_u: bool) -> dict[str, sp.S
             targets[f"u[{c}]"] = usym
     for fld in ("f1", "Jf", "s"):
         for c in range(n):
-            b.output(f"{fld}[{c}]", f"{_PACKET_DESCRIPTIONS[fld]}, channel {c} (broadcast in the packet)")
+            b.output(f"{fld}[{c}]", f"{_PACKET_DESCRIPTIONS[fld]}, channel {c} (broadcast in the packet)",
+                     _packet_unit(plant, fld, c))
             targets[f"{fld}[{c}]"] = sp.Symbol(f"__packet_{fld}_{c}")
     for k in range(4):
         for c in range(n):
-            b.output(f"e{k + 1}[{c}]", f"local synchronisation error e{k + 1}, channel {c} (eq. 5)")
+            b.output(f"e{k + 1}[{c}]", f"local synchronisation error e{k + 1}, channel {c} (eq. 5)",
+                     unit_of(plant, str(plant.definition.x[k * n + c])))
             targets[f"e{k + 1}[{c}]"] = sp.Symbol(f"__e{k + 1}_{c}")
     return targets
 
@@ -334,13 +388,14 @@ def _settings_key(settings: ControllerSettings) -> tuple:
 
 def _law(plant: Plant, neighbours: Mapping[int, float], pinning: float, reference: list[float],
          settings: ControllerSettings):
-    """:func:`symbolic_law` (safe softmax), remembered: deriving it takes seconds and a law never changes."""
+    """:func:`symbolic_law` (safe softmax, gains, reference and weights as symbols), remembered: deriving it
+    takes seconds and a law never changes."""
     key = (id(plant), tuple(sorted(neighbours.items())), float(pinning), tuple(reference), _settings_key(settings))
     if key not in _LAWS:
         if len(_LAWS) > 64:
             _LAWS.clear()
         _LAWS[key] = (plant, symbolic_law(plant, neighbours=neighbours, pinning=pinning, reference=reference,
-                                          settings=settings, safe=True))
+                                          settings=settings, safe=True, free=FREE_GROUPS))
     return _LAWS[key][1]
 
 
@@ -428,11 +483,11 @@ def controller_model(plant: Plant, *, neighbours: Mapping[int, float], pinning: 
     law = _law(plant, neighbours, pinning, ref, settings)
     _, p_model = _parameter_symbols(plant)
     packet_symbols = [s for j in sorted(law.packets) for s in law.packets[j]]
-    _check_distinct(d.x, d.w, d.u, p_model, packet_symbols, [*law.theta, *law.xi])
+    _check_distinct(d.x, d.w, d.u, p_model, packet_symbols, [*law.theta, *law.xi], list(law.constants))
     b = _Builder(plant)
     pm = plant.parameter_vector(model_parameters)
     b.parameters(pm, p_model, assumed=True)
-    _law_constants(b, settings, neighbours, pinning, ref)
+    _law_parameters(b, law, plant, settings)
     rest = np.zeros(len(plant.state_names))  # input start values: the plant at rest at z = 0
     x_rest, w_rest = plant.to_cascaded(rest, pm), plant.measured(rest, pm)
     for k in range(4):
@@ -495,12 +550,13 @@ def agent_model(plant: Plant, *, neighbours: Mapping[int, float], pinning: float
     law = _law(plant, neighbours, pinning, ref, settings)
     p_true, p_model = _parameter_symbols(plant)
     packet_symbols = [s for j in sorted(law.packets) for s in law.packets[j]]
-    _check_distinct(d.z, d.u, p_true, p_model, d.x, d.w, packet_symbols, [*law.theta, *law.xi])
+    _check_distinct(d.z, d.u, p_true, p_model, d.x, d.w, packet_symbols, [*law.theta, *law.xi],
+                    list(law.constants))
     b = _Builder(plant)
     b.parameters(plant.parameter_vector(parameters), p_true, assumed=False)
     assumed = model_parameters if model_parameters is not None else parameters
     b.parameters(plant.parameter_vector(assumed), p_model, assumed=True)
-    _law_constants(b, settings, neighbours, pinning, ref)
+    _law_parameters(b, law, plant, settings)
     _law_inputs(b, law, plant)
     z0 = _initial_plant_state(plant, initial_state, agent)
     for zname, zsym, start in zip(plant.state_names, d.z, z0):
