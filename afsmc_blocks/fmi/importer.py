@@ -106,14 +106,15 @@ class _Instance:
         raise FMUInstantiationError(f"{self.opened.path}: {function} failed: {text}")
 
     # -------------------------------------------------------------- parameters
-    def _variable(self, key: str, allowed, what: str):
+    def _variable(self, key: str, allowed, what: str, plural: str):
+        """The variable called ``key`` (FMU or signal name), if ``allowed(variable)``; else KeyError."""
         by_signal = {signal_name(n): n for n in self.variables}
         fmu_name = key if key in self.variables else by_signal.get(key)
         v = self.variables.get(fmu_name) if fmu_name else None
         if v is None or not allowed(v):
             known = [n for n, var in self.variables.items() if allowed(var)]
-            raise KeyError(f"{self.opened.path}: '{key}' is not {what} of the FMU; "
-                           f"{what.split(' ', 1)[1]}s: {', '.join(known) or 'none'}")
+            raise KeyError(f"{self.opened.path}: '{key}' is not {what} of the FMU; {plural}: "
+                           f"{', '.join(known) or 'none'}")
         return v
 
     def _start_values(self, parameters: Mapping[str, float] | None) -> None:
@@ -122,12 +123,13 @@ class _Instance:
                 v.causality != "input" and v.variability != "constant" and v.initial in ("exact", "approx"))
 
         for key, value in (parameters or {}).items():
-            self.set_value(self._variable(key, settable, "a parameter or start value"), value)
+            self.set_value(self._variable(key, settable, "a parameter or start value", "settable"), value)
 
     def tune(self, parameters: Mapping[str, float], *, model_exchange: bool) -> None:
         """Set tunable parameters of a running instance (Model Exchange: inside an event iteration)."""
         chosen = [(self._variable(key, lambda v: v.causality == "parameter" and v.variability == "tunable",
-                                  "a tunable parameter"), value) for key, value in parameters.items()]
+                                  "a tunable parameter", "tunable parameters"), value)
+                  for key, value in parameters.items()]
         if model_exchange:
             self.enter_event_mode()
         for v, value in chosen:
