@@ -503,7 +503,21 @@ def delay_margin(network: Network, point: ConsensusPoint, t_max: float, order: i
                  tol: float = 1e-3, point_network: Network | None = None) -> float | None:
     """The smallest delay at which the network loses stability (rightmost eigenvalue into Re > 0).
 
-    Parameters are those of :func:`delay_crossings`.
+    Parameters
+    ----------
+    network : Network
+    point : ConsensusPoint
+        A consensus point of ``point_network``.
+    t_max : float
+        Largest delay searched.
+    order : int
+        Padé order used.
+    grid : int
+        Coarse grid points before bisection.
+    tol : float
+        Bisection tolerance in seconds.
+    point_network : Network, optional
+        The Padé network ``point`` belongs to.
 
     Returns
     -------
@@ -517,7 +531,13 @@ def delay_margin(network: Network, point: ConsensusPoint, t_max: float, order: i
 
 
 def margin_from_crossings(stable_at_zero: bool, crossings: Sequence[DelayCrossing]) -> float | None:
-    """The delay margin given the output of :func:`delay_crossings` (see :func:`delay_margin`)."""
+    """The delay margin given the output of :func:`delay_crossings` (see :func:`delay_margin`).
+
+    Parameters
+    ----------
+    stable_at_zero : bool
+    crossings : sequence of DelayCrossing
+    """
     lost = next((c.delay for c in crossings if c.destabilising), None)
     if lost is None and not stable_at_zero and not crossings:
         return 0.0
