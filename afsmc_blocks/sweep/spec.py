@@ -1,0 +1,650 @@
+"""Sweep files (TOML): a base scenario, the values shared by every point, and the axes.
+
+A sweep file names a base scenario (a path relative to the sweep file) and what varies::
+
+    name = "quadrotor_delay_gain"
+    scenario = "quadrotor_paper.toml"
+
+    [fixed]                          # applied to every point, like `afsmc run --set`
+    graph.kind = "bidir"
+    simulation.horizon = 20.0
+
+    [grid]                           # the Cartesian product of these lists
+    delay.T = [0.0, 0.5, 1.0, 2.0]
+    controller.c = { start = 0.5, stop = 3.0, num = 6 }     # numpy.linspace (log = true: geomspace)
+
+    [random]                         # `draws` draws at every grid point
+    seed = 2026
+    draws = 200
+    plant.parameters.Ix = { distribution = "normal", std = 0.2, relative = true }
+    "agents[2]".initial.x = { distribution = "uniform", low = -0.6, high = -0.4 }  # TOML: quote the [k]
+
+    [report]
+    metric = "final_error"           # the summary's best / worst and the first plot
+    plots = ["final_error", "max_rise_time"]
+
+An axis is a scenario key, as ``afsmc run --set`` spells it (``delay.T``, ``controller.c1``,
+``controller.fuzzy.sigma``, ``graph.kind``, ``generate.count``, ``plant.parameters.m``,
+``plant.model_parameters.Ix``), or an agent's entry ``agents[k].initial.<state>``,
+``agents[k].parameters.<p>``, ``agents[k].model_parameters.<p>`` (agents numbered from 1; TOML wants
+the bracket quoted: ``"agents[2]".initial.x``). The short forms ``delay``,
+``graph`` and ``agents`` of ``--set`` are accepted too. Setting ``delay.T`` replaces per-link
+delays, and setting ``graph.kind`` to a named graph drops an explicit adjacency, as the short forms do.
+
+Distributions perturb the axis' *nominal* value: the base scenario's (after ``[fixed]``), else the
+plant's default parameter, else the schema default (0 for an initial state):
+
+* ``normal``: ``N(mean, std)``, ``mean`` defaulting to the nominal; with ``relative = true``,
+  ``nominal * (1 + std * N(0, 1))``.
+* ``uniform``: ``U(low, high)``; with ``relative = true``, ``nominal * (1 + U(low, high))``.
+
+Note that a scenario's assumed parameters default to its true ones: drawing
+``plant.parameters.Ix`` alone changes what the controllers assume too. Fix
+``plant.model_parameters.Ix`` in ``[fixed]`` to study model error (the loader says so).
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import hashlib
+import json
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomllib
+
+from ..plants import get_plant
+from ..scenario import _SCHEMA, ScenarioError
+
+__all__ = ["SweepError", "GridAxis", "RandomAxis", "SweepSpec", "load_sweep", "parse_sweep", "set_key",
+           "get_key", "DISTRIBUTIONS", "METRICS"]
+
+#: Distributions of random axes.
+DISTRIBUTIONS = ("normal", "uniform")
+
+#: Metric columns of every result row (see :mod:`afsmc_blocks.sweep.execute`).
+METRICS = ("final_error", "ise", "final_tracking", "max_rise_time", "max_t90", "max_overshoot_pct",
+           "max_undershoot_pct", "max_settling_time", "max_iae")
+
+_TOP_KEYS = ("name", "description", "scenario", "fixed", "grid", "random", "report")
+_REPORT_KEYS = ("metric", "plots")
+_ALIASES = {"delay": "delay.T", "graph": "graph.kind", "agents": "generate.count"}
+# keys that are not axes: identity, free text, tables of tables, and the engine (sweeps run the flat one)
+_NOT_AXES = ("name", "description", "agents", "delay.links", "graph.adjacency", "graph.pinning", "simulation.engine",
+             "controller.fuzzy.centres")
+_AGENT_KEY = re.compile(r"^agents\[(\d+)\]\.(initial|parameters|model_parameters)\.([A-Za-z_]\w*)$")
+_NORMAL_KEYS = ("distribution", "mean", "std", "relative")
+_UNIFORM_KEYS = ("distribution", "low", "high", "relative")
+_RANGE_KEYS = ("start", "stop", "num", "log")
+
+
+class SweepError(ScenarioError):
+    """A sweep file that cannot describe a runnable sweep (the message names the file and key).
+
+    A :class:`~afsmc_blocks.scenario.ScenarioError`, so ``afsmc`` exits with code 2 and writes nothing.
+    """
+
+
+@dataclass(frozen=True)
+class GridAxis:
+    """One grid axis: a scenario key and its values.
+
+    Attributes
+    ----------
+    key : str
+        The scenario key (canonical spelling, e.g. ``delay.T``).
+    values : tuple
+        Numbers, strings or booleans, all of one kind.
+    """
+
+    key: str
+    values: tuple
+
+
+@dataclass(frozen=True)
+class RandomAxis:
+    """One random axis: a scenario key and the distribution of its values.
+
+    Attributes
+    ----------
+    key : str
+        The scenario key.
+    distribution : str
+        ``normal`` or ``uniform``.
+    nominal : float
+        The value the base scenario gives the key.
+    relative : bool
+        Perturb as ``nominal * (1 + delta)`` instead of drawing the value itself.
+    parameters : dict
+        ``mean`` and ``std`` (normal) or ``low`` and ``high`` (uniform).
+    """
+
+    key: str
+    distribution: str
+    nominal: float
+    relative: bool
+    parameters: dict
+
+    def sample(self, rng: np.random.Generator) -> float:
+        """One value drawn with ``rng``.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The draw's own stream (see :func:`~afsmc_blocks.sweep.points.expand_points`).
+        """
+        p = self.parameters
+        if self.distribution == "normal":
+            z = float(rng.standard_normal())
+            return self.nominal * (1.0 + p["std"] * z) if self.relative else p["mean"] + p["std"] * z
+        u = p["low"] + (p["high"] - p["low"]) * float(rng.random())
+        return self.nominal * (1.0 + u) if self.relative else u
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep.
+
+    Attributes
+    ----------
+    name : str
+    source : str
+        The sweep file (for messages).
+    scenario_path : Path
+        The base scenario file.
+    base : dict
+        The base scenario's data with ``[fixed]`` applied.
+    grid : tuple of GridAxis
+    random : tuple of RandomAxis
+    seed : int or None
+    draws : int
+        Draws per grid point (0 without random axes).
+    metric : str
+        The metric of the summary (lower is better).
+    plots : tuple of str
+        Metrics plotted by ``--plot``.
+    notes : tuple of str
+        Remarks worth printing (e.g. a drawn true parameter that the controllers also assume).
+    description : str
+    """
+
+    name: str
+    source: str
+    scenario_path: Path
+    base: dict
+    grid: tuple
+    random: tuple
+    seed: int | None
+    draws: int
+    metric: str = "final_error"
+    plots: tuple = ("final_error", "max_rise_time", "max_overshoot_pct", "ise")
+    notes: tuple = field(default=())
+    description: str = ""
+
+    @property
+    def axes(self) -> tuple[str, ...]:
+        """Every axis key: grid axes, then random axes."""
+        return tuple(a.key for a in self.grid) + tuple(a.key for a in self.random)
+
+    @property
+    def n_points(self) -> int:
+        """Number of points: the grid's size times the draws (at least one of each)."""
+        size = 1
+        for axis in self.grid:
+            size *= len(axis.values)
+        return size * max(1, self.draws)
+
+    def context_hash(self) -> str:
+        """Hash of everything a row depends on besides its own axis values.
+
+        The base scenario (after ``[fixed]``, without its name and description) and the engine. A
+        results folder written under another context cannot be resumed; a changed grid or draw count
+        can (rows are keyed by their axis values).
+        """
+        base = {k: v for k, v in self.base.items() if k not in ("name", "description")}
+        text = json.dumps({"base": base, "engine": "flat", "rows": 1}, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _fail(source: str, key: str, message: str) -> SweepError:
+    return SweepError(f"{source}: {key}: {message}")
+
+
+def _did_you_mean(word: str, choices) -> str:
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def _path_parts(key: str) -> list:
+    """``agents[2].initial.x`` -> ``["agents", 1, "initial", "x"]`` (list indices from 0)."""
+    parts: list = []
+    for piece in key.split("."):
+        match = re.fullmatch(r"(\w+)\[(\d+)\]", piece)
+        if match:
+            parts += [match.group(1), int(match.group(2)) - 1]
+        else:
+            parts.append(piece)
+    return parts
+
+
+def get_key(data: Mapping, key: str, default: Any = None) -> Any:
+    """The value of a dotted key in scenario data, or ``default`` if absent.
+
+    Parameters
+    ----------
+    data : mapping
+        Scenario data (as read from TOML).
+    key : str
+        Dotted key; ``agents[k]`` indexes the agent list from 1.
+    default : object
+        Returned when the key is absent.
+
+    Examples
+    --------
+    >>> get_key({"agents": [{"initial": {"x": 0.5}}]}, "agents[1].initial.x")
+    0.5
+    """
+    node: Any = data
+    for part in _path_parts(key):
+        if isinstance(part, int):
+            if not isinstance(node, list) or part >= len(node):
+                return default
+        elif not isinstance(node, Mapping) or part not in node:
+            return default
+        node = node[part]
+    return node
+
+
+def set_key(data: dict, key: str, value: Any) -> None:
+    """Set a dotted key in scenario data in place, with the semantics of ``afsmc run --set``.
+
+    ``delay.T`` replaces per-link delays, ``graph.kind`` (other than ``explicit``) drops an explicit
+    adjacency and pinning, and ``agents[k].*`` indexes the agent list from 1.
+
+    Parameters
+    ----------
+    data : dict
+        Scenario data, modified in place.
+    key : str
+        A canonical axis key (see the module docstring).
+    value : object
+        The TOML value.
+
+    Examples
+    --------
+    >>> data = {"delay": {"links": [{"from": 1, "to": 2, "T": 0.5}]}}
+    >>> set_key(data, "delay.T", 1.0)
+    >>> data
+    {'delay': {'T': 1.0}}
+    """
+    parts = _path_parts(key)
+    if key == "delay.T":
+        data["delay"] = {"T": value}
+        return
+    if key == "graph.kind" and value != "explicit":
+        graph = {k: v for k, v in dict(data.get("graph") or {}).items() if k not in ("adjacency", "pinning")}
+        data["graph"] = {**graph, "kind": value}
+        return
+    node: Any = data
+    for part, following in zip(parts[:-1], parts[1:]):
+        if isinstance(part, int):
+            node = node[part]
+            continue
+        if node.get(part) is None:
+            node[part] = [] if isinstance(following, int) else {}
+        node = node[part]
+    node[parts[-1]] = value
+
+
+def _flatten(table: Mapping, prefix: str, is_leaf) -> dict:
+    """Nested TOML tables -> ``{"a.b.c": leaf}``; quoted dotted keys (``"a.b" = ...``) work too."""
+    out = {}
+    for key, value in table.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, Mapping) and not is_leaf(value):
+            out.update(_flatten(value, f"{path}.", is_leaf))
+        else:
+            out[path] = value
+    return out
+
+
+def _known_axes(base: Mapping, source: str) -> list[str]:
+    """Every key an axis may name, given the base scenario (its plant and agents)."""
+    keys = []
+
+    def walk(schema: Mapping, prefix: str):
+        for key, default in schema.items():
+            path = f"{prefix}{key}"
+            if isinstance(default, dict) and default:
+                walk(default, f"{path}.")
+            elif path not in _NOT_AXES:
+                keys.append(path)
+
+    walk(_SCHEMA, "")
+    keys = [k for k in keys if k not in ("plant.parameters", "plant.model_parameters", "generate.spread",
+                                         "generate.leader")]
+    try:
+        plant = get_plant(get_key(base, "plant.name"))
+    except KeyError:
+        return keys  # the base scenario's own check names the problem
+    for table in ("parameters", "model_parameters"):
+        keys += [f"plant.{table}.{p}" for p in plant.parameter_names]
+    keys += [f"generate.{t}.{s}" for t in ("spread", "leader") for s in plant.state_names]
+    agents = base.get("agents")
+    for k in range(1, (len(agents) if isinstance(agents, list) else 0) + 1):
+        keys += [f"agents[{k}].initial.{s}" for s in plant.state_names]
+        keys += [f"agents[{k}].{t}.{p}" for t in ("parameters", "model_parameters") for p in plant.parameter_names]
+    return keys
+
+
+def _canonical_axis(source: str, where: str, key: str, known: list[str]) -> str:
+    key = _ALIASES.get(key, key)
+    if key in known:
+        return key
+    match = _AGENT_KEY.match(key)
+    if match:
+        listed = len({k.split("]")[0] for k in known if k.startswith("agents[")})
+        if listed == 0:
+            raise _fail(source, f"{where}.{key}", "the base scenario generates its agents ([generate]); agents[k] "
+                        "keys need a scenario that lists them as [[agents]] (sweep generate.seed instead)")
+        if not 1 <= int(match.group(1)) <= listed:
+            raise _fail(source, f"{where}.{key}", f"agent {match.group(1)} does not exist: the base scenario lists "
+                        f"{listed} agents (numbered from 1)")
+    if key in _NOT_AXES:
+        raise _fail(source, f"{where}.{key}", "cannot be swept (sweeps always run the flat engine; per-link "
+                    "delays, adjacency and names are set in the base scenario)")
+    raise _fail(source, f"{where}.{key}", f"unknown axis{_did_you_mean(key, known)} (an axis is a scenario key "
+                "as `afsmc run --set` spells it, e.g. delay.T, controller.c1, plant.parameters.Ix)")
+
+
+def _number(source: str, key: str, value, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise _fail(source, key, f"must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise _fail(source, key, f"must be > 0, got {value}")
+    return float(value)
+
+
+def _grid_values(source: str, where: str, value) -> tuple:
+    if isinstance(value, Mapping):
+        _check_keys(source, f"{where}.", value, _RANGE_KEYS)
+        for required in ("start", "stop", "num"):
+            if required not in value:
+                raise _fail(source, where, f"a range needs start, stop and num, e.g. {{ start = 0.0, stop = 2.0, "
+                            f"num = 5 }}; '{required}' is missing")
+        num = value["num"]
+        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+            raise _fail(source, f"{where}.num", f"must be a positive integer, got {num!r}")
+        start, stop = _number(source, f"{where}.start", value["start"]), _number(source, f"{where}.stop", value["stop"])
+        if value.get("log", False):
+            if start <= 0 or stop <= 0:
+                raise _fail(source, where, "log = true needs start and stop > 0")
+            values = np.geomspace(start, stop, num)
+        else:
+            values = np.linspace(start, stop, num)
+        return tuple(float(v) for v in values)
+    if not isinstance(value, list):
+        raise _fail(source, where, f"a grid axis is a list of values or {{ start, stop, num }}, got {value!r} (a "
+                    "value shared by every point goes into [fixed])")
+    if not value:
+        raise _fail(source, where, "empty grid: give at least one value")
+    kinds = {"bool" if isinstance(v, bool) else "number" if isinstance(v, (int, float)) else
+             "string" if isinstance(v, str) else type(v).__name__ for v in value}
+    if len(kinds) > 1 or not kinds <= {"bool", "number", "string"}:
+        raise _fail(source, where, f"values must be all numbers, all strings or all booleans, got {value!r}")
+    if kinds == {"number"}:
+        if any(not np.isfinite(v) for v in value):
+            raise _fail(source, where, f"values must be finite, got {value!r}")
+        if not all(isinstance(v, int) for v in value):
+            value = [float(v) for v in value]
+    seen = set()
+    for v in value:
+        if v in seen:
+            raise _fail(source, where, f"the value {v!r} is listed twice")
+        seen.add(v)
+    return tuple(value)
+
+
+def _check_keys(source: str, prefix: str, given: Mapping, allowed) -> None:
+    for key in given:
+        if key not in allowed:
+            hint = _did_you_mean(str(key), allowed) or f"; known keys: {', '.join(allowed)}"
+            raise _fail(source, f"{prefix}{key}", f"unknown key{hint}")
+
+
+def _nominal(base: Mapping, key: str) -> Any:
+    """The value the base scenario gives ``key``: its own, else the plant default, else the schema's."""
+    value = get_key(base, key)
+    if value is not None:
+        return value
+    parts = key.split(".")
+    try:
+        plant = get_plant(get_key(base, "plant.name"))
+    except KeyError:
+        plant = None
+    if parts[-2] in ("parameters", "model_parameters") and plant is not None:
+        if parts[0].startswith("agents["):  # agent entry -> scenario-wide value -> plant default
+            return _nominal(base, f"plant.{parts[-2]}.{parts[-1]}")
+        if parts[-2] == "model_parameters":  # assumed parameters default to the true ones
+            return _nominal(base, f"plant.parameters.{parts[-1]}")
+        return plant.definition.parameters.get(parts[-1])
+    if parts[-2] in ("initial", "spread", "leader"):
+        return 0.0
+    return get_key(_SCHEMA, key)
+
+
+def _random_axis(source: str, where: str, key: str, value, base: Mapping) -> RandomAxis:
+    if not isinstance(value, Mapping) or "distribution" not in value:
+        raise _fail(source, where, f"a random axis is a table {{ distribution = \"normal\" | \"uniform\", ... }}, "
+                    f"got {value!r}")
+    dist = value["distribution"]
+    if dist not in DISTRIBUTIONS:
+        raise _fail(source, f"{where}.distribution", f"unknown distribution '{dist}'"
+                    f"{_did_you_mean(str(dist), DISTRIBUTIONS)}; known: {', '.join(DISTRIBUTIONS)}")
+    _check_keys(source, f"{where}.", value, _NORMAL_KEYS if dist == "normal" else _UNIFORM_KEYS)
+    relative = value.get("relative", False)
+    if not isinstance(relative, bool):
+        raise _fail(source, f"{where}.relative", f"must be true or false, got {relative!r}")
+    nominal = _nominal(base, key)
+    if isinstance(nominal, bool) or not isinstance(nominal, (int, float)):
+        raise _fail(source, where, f"only numeric keys can be drawn; the base scenario gives {key} = {nominal!r}")
+    nominal = float(nominal)
+    if relative and nominal == 0:
+        raise _fail(source, where, f"relative = true perturbs the nominal value, which is 0 for {key}; draw an "
+                    "absolute value instead (relative = false)")
+    if dist == "normal":
+        if "std" not in value:
+            raise _fail(source, where, "a normal distribution needs std")
+        if relative and "mean" in value:
+            raise _fail(source, f"{where}.mean", "with relative = true the mean is the nominal value; drop mean")
+        params = {"mean": _number(source, f"{where}.mean", value.get("mean", nominal)),
+                  "std": _number(source, f"{where}.std", value["std"], positive=True)}
+    else:
+        for required in ("low", "high"):
+            if required not in value:
+                raise _fail(source, where, f"a uniform distribution needs low and high; '{required}' is missing")
+        params = {"low": _number(source, f"{where}.low", value["low"]),
+                  "high": _number(source, f"{where}.high", value["high"])}
+        if params["low"] >= params["high"]:
+            raise _fail(source, where, f"needs low < high, got low = {params['low']}, high = {params['high']}")
+    return RandomAxis(key=key, distribution=dist, nominal=nominal, relative=relative, parameters=params)
+
+
+def _read_toml(path: Path, what: str, source: str, key: str) -> dict:
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise _fail(source, key, f"cannot read the {what} '{path}' ({exc.strerror})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise _fail(source, key, f"the {what} '{path}' is not valid TOML: {exc}") from None
+
+
+def parse_sweep(data: Mapping, source: str = "<sweep>", root: Path | None = None) -> SweepSpec:
+    """Validate a sweep given as a dict (as read from TOML).
+
+    Checks the structure, the axes (against the base scenario's keys) and the distributions;
+    :func:`~afsmc_blocks.sweep.points.validate_points` then checks every point's scenario.
+
+    Parameters
+    ----------
+    data : mapping
+        The sweep file's content.
+    source : str
+        Name used in error messages.
+    root : Path, optional
+        Folder the base scenario path is relative to (default: the current folder).
+
+    Returns
+    -------
+    SweepSpec
+
+    Raises
+    ------
+    SweepError
+        Naming the file, the key and the fix.
+    """
+    root = Path(".") if root is None else Path(root)
+    if not isinstance(data, Mapping):
+        raise _fail(source, "(top level)", "must be a table")
+    _check_keys(source, "", data, _TOP_KEYS)
+    if "scenario" not in data or not isinstance(data["scenario"], str):
+        raise _fail(source, "scenario", "every sweep names its base scenario: scenario = \"quadrotor_paper.toml\" "
+                    "(relative to the sweep file)")
+    scenario_path = (root / data["scenario"]).resolve()
+    base = _read_toml(scenario_path, "base scenario", source, "scenario")
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        raise _fail(source, "name", f"must be a non-empty string, got {name!r}")
+    known = _known_axes(base, source)
+
+    fixed = data.get("fixed", {})
+    if not isinstance(fixed, Mapping):
+        raise _fail(source, "fixed", f"must be a table of key = value, got {fixed!r}")
+    base = copy.deepcopy(base)
+    fixed_keys = {}
+    for raw_key, value in _flatten(fixed, "", lambda v: False).items():
+        key = _canonical_axis(source, "fixed", raw_key, known)
+        fixed_keys[key] = raw_key
+        if key == "generate.count" and "generate" not in base:
+            raise _fail(source, f"fixed.{raw_key}", "the base scenario lists its agents; only scenarios with "
+                        "[generate] can change their number")
+        set_key(base, key, value)
+
+    def grid_leaf(v):
+        return bool(set(v) & {"start", "stop", "num"})
+
+    grid_table = data.get("grid", {})
+    if not isinstance(grid_table, Mapping):
+        raise _fail(source, "grid", f"must be a table of axis = [values], got {grid_table!r}")
+    grid, seen = [], dict.fromkeys(fixed_keys, "fixed")
+    for raw_key, value in _flatten(grid_table, "", grid_leaf).items():
+        where = f"grid.{raw_key}"
+        key = _canonical_axis(source, "grid", raw_key, known)
+        if key in seen:
+            raise _fail(source, where, f"{key} is already set in [{seen[key]}]; give each key once")
+        seen[key] = "grid"
+        if key == "generate.count" and "generate" not in base:
+            raise _fail(source, where, "the base scenario lists its agents; only scenarios with [generate] can "
+                        "change their number")
+        values = _grid_values(source, where, value)
+        if key == "delay.T":
+            negative = [v for v in values if isinstance(v, (int, float)) and v < 0]
+            if negative:
+                raise _fail(source, where, f"negative delay {negative[0]}: a communication delay is >= 0 s")
+        grid.append(GridAxis(key, values))
+
+    random_table = dict(data.get("random", {}))
+    if not isinstance(data.get("random", {}), Mapping):
+        raise _fail(source, "random", f"must be a table, got {data.get('random')!r}")
+    seed = random_table.pop("seed", None)
+    draws = random_table.pop("draws", None)
+    axes = _flatten(random_table, "", lambda v: "distribution" in v)
+    random = []
+    for raw_key, value in axes.items():
+        where = f"random.{raw_key}"
+        key = _canonical_axis(source, "random", raw_key, known)
+        if key in seen:
+            raise _fail(source, where, f"{key} is already set in [{seen[key]}]; give each key once")
+        seen[key] = "random"
+        random.append(_random_axis(source, where, key, value, base))
+    if random or draws is not None or seed is not None:
+        if draws is None:
+            raise _fail(source, "random.draws", "random axes need draws = <number of draws per grid point>")
+        if isinstance(draws, bool) or not isinstance(draws, int) or draws <= 0:
+            raise _fail(source, "random.draws", f"must be a positive integer, got {draws!r}")
+        if seed is None:
+            raise _fail(source, "random.seed", "random draws need a seed = <integer>, so that the sweep is "
+                        "reproducible")
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise _fail(source, "random.seed", f"must be a non-negative integer, got {seed!r}")
+        if not random:
+            raise _fail(source, "random", "draws is given but no random axis: add e.g. plant.parameters.Ix = "
+                        "{ distribution = \"normal\", std = 0.1, relative = true }")
+    if not grid and not random:
+        raise _fail(source, "grid", "nothing to sweep: give [grid] axes and/or [random] axes with draws")
+
+    report = data.get("report", {})
+    if not isinstance(report, Mapping):
+        raise _fail(source, "report", f"must be a table, got {report!r}")
+    _check_keys(source, "report.", report, _REPORT_KEYS)
+    metric = report.get("metric", "final_error")
+    if metric not in METRICS:
+        raise _fail(source, "report.metric", f"unknown metric '{metric}'{_did_you_mean(str(metric), METRICS)}; "
+                    f"known: {', '.join(METRICS)}")
+    plots = report.get("plots", [metric] + [m for m in ("max_rise_time", "max_overshoot_pct", "ise") if m != metric])
+    if not isinstance(plots, list) or not plots:
+        raise _fail(source, "report.plots", f"must be a non-empty list of metrics, got {plots!r}")
+    for m in plots:
+        if m not in METRICS:
+            raise _fail(source, "report.plots", f"unknown metric '{m}'{_did_you_mean(str(m), METRICS)}; "
+                        f"known: {', '.join(METRICS)}")
+
+    notes = []
+    for axis in random:
+        parts = axis.key.split(".")
+        if parts[-2] == "parameters":
+            assumed = ".".join([*parts[:-2], "model_parameters", parts[-1]])
+            if get_key(base, assumed) is None and get_key(base, f"plant.model_parameters.{parts[-1]}") is None:
+                notes.append(f"{axis.key} is drawn but {assumed} is not set: the controllers assume the drawn (true) "
+                             f"value too; set it in [fixed] to study model error")
+    description = data.get("description", "")
+    return SweepSpec(name=name, source=source, scenario_path=scenario_path, base=base, grid=tuple(grid),
+                     random=tuple(random), seed=seed, draws=draws or 0, metric=metric, plots=tuple(plots),
+                     notes=tuple(notes), description=description if isinstance(description, str) else "")
+
+
+def load_sweep(path) -> SweepSpec:
+    """Read and validate a sweep file.
+
+    Parameters
+    ----------
+    path : path-like
+        A TOML sweep file (see ``diagrams/sweep_*.toml``); its ``scenario`` is relative to it.
+
+    Returns
+    -------
+    SweepSpec
+
+    Raises
+    ------
+    SweepError
+        If the file or its base scenario is missing or malformed, or an axis is unknown.
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SweepError(f"{source}: cannot read the sweep file ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"{source}: not valid TOML: {exc}") from None
+    return parse_sweep(data, source, root=path.parent)
