@@ -1,0 +1,281 @@
+"""Crash-safe, resumable storage of a sweep's rows.
+
+A sweep folder holds
+
+* ``journal.jsonl``: the source of truth. One JSON row per finished point, appended, flushed and
+  fsynced as the point finishes, by the coordinating process only. A crash (Ctrl-C, ``kill -9``, a
+  power cut) can at worst tear the last line; it is cut off when the folder is reopened. So a
+  finished point is never lost and a half-written one never read.
+* ``results.parquet`` and ``results.csv``: the table, one row per point of the current sweep,
+  sorted by point index, with typed columns. They are rewritten from the journal (to a temporary
+  name, then atomically renamed) every few seconds while the sweep runs and when it ends or is
+  interrupted, so a reader always sees a complete file. A Parquet file cannot be appended to row
+  by row (its footer is written last), which is why the journal exists.
+* ``sweep.json``: the manifest, with the sweep's context hash. A folder written under another base
+  scenario or other ``[fixed]`` settings cannot be resumed (:meth:`SweepStore.check`); a changed grid
+  or number of draws can, since rows are keyed by the hash of their axis values.
+* ``.lock``: an exclusive lock, so two sweeps never append to the same journal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import os
+import signal
+from pathlib import Path
+
+from .execute import ROW_STATUS
+from .points import Point
+from .spec import METRICS, SweepError, SweepSpec
+
+try:
+    import fcntl
+except ImportError:  # pragma: no cover - Windows: no advisory lock
+    fcntl = None
+
+__all__ = ["SweepStore", "row_columns", "JOURNAL", "RESULTS_PARQUET", "RESULTS_CSV", "MANIFEST"]
+
+JOURNAL, RESULTS_PARQUET, RESULTS_CSV, MANIFEST = "journal.jsonl", "results.parquet", "results.csv", "sweep.json"
+_LOCK = ".lock"
+_FORMAT = 1
+
+
+def row_columns(spec: SweepSpec) -> list[tuple[str, str]]:
+    """The columns of the result table, with their types (``int``, ``float``, ``bool``, ``str``).
+
+    Parameters
+    ----------
+    spec : SweepSpec
+    """
+    columns = [("index", "int"), ("id", "str")]
+    if spec.random:
+        columns.append(("draw", "int"))
+    for axis in spec.grid:
+        first = axis.values[0]
+        kind = "bool" if isinstance(first, bool) else "str" if isinstance(first, str) else \
+            "int" if all(isinstance(v, int) for v in axis.values) else "float"
+        columns.append((axis.key, kind))
+    columns += [(axis.key, "float") for axis in spec.random]
+    columns += [("status", "str"), ("error", "str"), ("diverged_at", "float")]
+    columns += [(m, "float") for m in METRICS] + [("holds", "bool"), ("wall_s", "float")]
+    return columns
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT / SIGTERM while a row is persisted and recorded, so Ctrl-C never falls between the two."""
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+        yield
+        return
+    held = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        write(tmp)
+        with open(tmp, "rb") as handle:
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+class SweepStore:
+    """The rows of one sweep in one folder: append as points finish, consolidate, resume.
+
+    Parameters
+    ----------
+    directory : path-like
+        The sweep folder (created by :meth:`open`).
+    spec : SweepSpec
+    points : list of Point
+        The sweep's current points (rows of other points stay in the journal but not in the table).
+    """
+
+    def __init__(self, directory, spec: SweepSpec, points: list[Point]):
+        self.directory = Path(directory)
+        self.spec, self.points = spec, points
+        self.rows: dict[str, dict] = {}
+        self.stale = 0  # journal rows of points no longer in the sweep
+        self._journal = self._lock = None
+        self._ids = {p.id: p for p in points}
+
+    # ------------------------------------------------------------ checks (read only)
+    @staticmethod
+    def check(directory, spec: SweepSpec) -> None:
+        """Raise unless ``directory`` is absent, empty, or a folder of this sweep (read only).
+
+        Parameters
+        ----------
+        directory : path-like
+        spec : SweepSpec
+
+        Raises
+        ------
+        SweepError
+            If the folder holds other files, or a sweep with another context hash.
+        """
+        directory = Path(directory)
+        if not directory.exists():
+            return
+        if not directory.is_dir():
+            raise SweepError(f"{directory}: exists and is not a folder; choose another --out")
+        manifest = directory / MANIFEST
+        if not manifest.exists():
+            if any(directory.iterdir()):
+                raise SweepError(f"{directory}: exists and is not a sweep folder (no {MANIFEST}); choose another "
+                                 "--out")
+            return
+        try:
+            old = json.loads(manifest.read_text())
+        except (OSError, ValueError) as exc:
+            raise SweepError(f"{manifest}: unreadable ({exc}); choose another --out") from None
+        if old.get("format") != _FORMAT:
+            raise SweepError(f"{directory}: written by another version of afsmc sweep (format {old.get('format')}); "
+                             "choose another --out")
+        if old.get("context") != spec.context_hash():
+            raise SweepError(
+                f"{directory}: holds results of sweep '{old.get('name')}' ({old.get('sweep_file')}) run on another "
+                f"base scenario or [fixed] settings (context {old.get('context')}, now {spec.context_hash()}); its "
+                "rows would not match. Choose another --out, or delete the folder to start over")
+
+    # ------------------------------------------------------------ lifecycle
+    def open(self) -> dict[str, dict]:
+        """Create or reopen the folder, lock it, repair a torn journal tail and read the finished rows.
+
+        Returns
+        -------
+        dict
+            Point id -> row, for the points of the current sweep already finished.
+        """
+        self.check(self.directory, self.spec)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        self._lock = open(self.directory / _LOCK, "a+")
+        if fcntl is not None:
+            try:
+                fcntl.flock(self._lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                self._lock.close()
+                self._lock = None
+                raise SweepError(f"{self.directory}: another afsmc sweep is writing this folder; wait for it or "
+                                 "choose another --out") from None
+        manifest = {"format": _FORMAT, "name": self.spec.name, "sweep_file": self.spec.source,
+                    "scenario": str(self.spec.scenario_path), "context": self.spec.context_hash(),
+                    "axes": list(self.spec.axes), "points": len(self.points), "seed": self.spec.seed,
+                    "draws": self.spec.draws}
+        _atomic_write(self.directory / MANIFEST, lambda p: p.write_text(json.dumps(manifest, indent=2)))
+        path = self.directory / JOURNAL
+        if path.exists():
+            with open(path, "rb+") as handle:
+                data = handle.read()
+                if data and not data.endswith(b"\n"):  # a torn last line: cut it off
+                    handle.truncate(data.rfind(b"\n") + 1)
+            for line in path.read_text().splitlines():
+                row = json.loads(line)
+                if row["id"] not in self._ids:
+                    self.stale += 1
+                else:  # the last row of a point wins (a point is written twice only by --retry-errors)
+                    self.rows[row["id"]] = row
+        self._journal = open(path, "a")
+        return dict(self.rows)
+
+    def append(self, row: dict) -> None:
+        """Persist one finished row (flushed and fsynced before returning).
+
+        Parameters
+        ----------
+        row : dict
+            From :func:`~afsmc_blocks.sweep.execute.execute_point`.
+        """
+        if row["status"] not in ROW_STATUS:
+            raise ValueError(f"row status must be one of {ROW_STATUS}, got {row['status']!r}")
+        line = json.dumps(row, allow_nan=False) + "\n"
+        with _signals_deferred():
+            self._journal.write(line)
+            self._journal.flush()
+            os.fsync(self._journal.fileno())
+            if row["id"] in self._ids:
+                self.rows[row["id"]] = row
+
+    def table(self) -> list[dict]:
+        """The rows of the current sweep, sorted by point index, every column present."""
+        names = [name for name, _ in row_columns(self.spec)]
+        out = []
+        for point in self.points:
+            row = self.rows.get(point.id)
+            if row is not None:
+                out.append({**{k: row.get(k) for k in names}, "index": point.index})
+        return out
+
+    def consolidate(self) -> list[Path]:
+        """Rewrite ``results.parquet`` (when pyarrow is installed) and ``results.csv`` from the rows.
+
+        Returns
+        -------
+        list of Path
+            The files written.
+        """
+        rows, columns = self.table(), row_columns(self.spec)
+        files = [self.directory / RESULTS_CSV]
+        _atomic_write(files[0], lambda p: _write_csv(p, rows, columns))
+        try:
+            import pyarrow  # noqa: F401
+        except ImportError:
+            return files
+        files.append(self.directory / RESULTS_PARQUET)
+        metadata = {"afsmc.sweep": self.spec.name, "afsmc.context": self.spec.context_hash(),
+                    "afsmc.points": str(len(self.points))}
+        _atomic_write(files[1], lambda p: _write_parquet(p, rows, columns, metadata))
+        return files
+
+    def close(self) -> None:
+        """Close the journal and release the lock."""
+        if self._journal is not None:
+            self._journal.close()
+            self._journal = None
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
+    def __enter__(self):
+        self.open()
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _csv_value(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _write_csv(path: Path, rows: list[dict], columns) -> None:
+    names = [name for name, _ in columns]
+    with open(path, "w", newline="") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(names)
+        for row in rows:
+            writer.writerow([_csv_value(row[n]) for n in names])
+
+
+def _write_parquet(path: Path, rows: list[dict], columns, metadata: dict) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    types = {"int": pa.int64(), "float": pa.float64(), "bool": pa.bool_(), "str": pa.string()}
+    schema = pa.schema([(name, types[kind]) for name, kind in columns], metadata=metadata)
+    arrays = [pa.array([row[name] for row in rows], type=types[kind]) for name, kind in columns]
+    pq.write_table(pa.Table.from_arrays(arrays, schema=schema), path)
