@@ -1,6 +1,7 @@
 """The ``afsmc`` command line: run scenarios and reproduce the paper.
 
-Exit codes: 0 success, 2 bad input (nothing is written), 3 the simulation diverged.
+Exit codes: 0 success, 2 bad input (nothing is written), 3 the simulation diverged, 1 a sweep whose
+workers could not go on (resumable), 130 a sweep interrupted by Ctrl-C (resumable).
 """
 
 from __future__ import annotations
@@ -12,9 +13,9 @@ from pathlib import Path
 from .controllers import VARIANTS
 from .scenario import ENGINES
 
-__all__ = ["main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED"]
+__all__ = ["main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_FAILED", "EXIT_INTERRUPTED"]
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED = 0, 2, 3
+EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 1, 130
 
 
 def _overrides(args) -> list[str]:
@@ -80,11 +81,58 @@ def _export_fmu(args) -> int:
     return EXIT_OK
 
 
+def _sweep(args) -> int:
+    import signal
+
+    from .sweep import (
+        SweepBackendError,
+        SweepError,
+        SweepInterrupted,
+        format_summary,
+        load_sweep,
+        plot_sweep,
+        run_sweep,
+    )
+    from .sweep.spec import METRICS
+
+    spec = load_sweep(args.sweep)
+    if args.metric is not None and args.metric not in METRICS:
+        raise SweepError(f"--metric: unknown metric '{args.metric}'; known: {', '.join(METRICS)}")
+    out = Path(args.out) if args.out else Path("runs") / spec.name
+    total = spec.n_points
+    print(f"{spec.name}: {spec.description or spec.scenario_path.name} — {total} points "
+          f"({' x '.join(str(len(a.values)) for a in spec.grid) or '1'} grid"
+          f"{f' x {spec.draws} draws' if spec.random else ''}), base scenario {spec.scenario_path.name}")
+    for note in spec.notes:
+        print(f"note: {note}")
+    previous = signal.getsignal(signal.SIGTERM)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # `kill PID` stops as cleanly as Ctrl-C
+    try:
+        result = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
+                           progress=sys.stderr.isatty(), retry_errors=args.retry_errors, log=print)
+    except SweepInterrupted as exc:
+        print(format_summary(exc.result, args.metric))
+        print(f"afsmc: {exc}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except SweepBackendError as exc:
+        print(f"afsmc: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    print(format_summary(result, args.metric))
+    print("wrote " + ", ".join(str(f) for f in result.files))
+    if args.plot:
+        paths = plot_sweep(spec, result.rows, out / "plots", [args.metric] if args.metric else None)
+        print("plots: " + ", ".join(str(p) for p in paths))
+    return EXIT_OK
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="afsmc", description="Synchronised adaptive fuzzy sliding-mode control of networked under-actuated "
         "systems under communication delay.",
-        epilog="Exit codes: 0 success, 2 bad input (nothing written), 3 simulation diverged.")
+        epilog="Exit codes: 0 success, 2 bad input (nothing written), 3 simulation diverged; sweeps: 130 "
+        "interrupted, 1 workers failed (both resumable).")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="simulate one scenario file and write its run folder",
@@ -123,6 +171,24 @@ def _parser() -> argparse.ArgumentParser:
                      help="plant + controller (default), the plant alone, or the controller alone")
     fmu.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (as in run)")
     fmu.set_defaults(handler=_export_fmu)
+
+    swp = sub.add_parser("sweep", help="run a parameter sweep / Monte Carlo study of a scenario (resumable)",
+                         description="Run every point of a sweep file (diagrams/sweep_*.toml: a base scenario, grid "
+                         "axes and random draws) with the flat engine, on local worker processes or a Dask cluster. "
+                         "Rows go to DIR/journal.jsonl as points finish and to DIR/results.parquet and "
+                         "DIR/results.csv; rerunning the same command resumes an interrupted sweep.",
+                         epilog="Exit codes: 0 done, 2 bad sweep file (nothing written), 130 interrupted and 1 workers "
+                         "failed (both resumable: rerun the command).")
+    swp.add_argument("sweep", help="sweep file, e.g. diagrams/sweep_delay_margin.toml")
+    swp.add_argument("--out", help="sweep folder (default: runs/<sweep-name>/)")
+    swp.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")
+    swp.add_argument("--scheduler", metavar="ADDRESS",
+                     help="run on a Dask distributed cluster, e.g. tcp://host:8786 (pip install afsmc-blocks[sweep])")
+    swp.add_argument("--plot", action="store_true", help="write heat maps / curves / histograms into DIR/plots/")
+    swp.add_argument("--metric", help="metric of the summary and the plots (default: the sweep's report.metric)")
+    swp.add_argument("--retry-errors", dest="retry_errors", action="store_true",
+                     help="recompute the points recorded with status 'error'")
+    swp.set_defaults(handler=_sweep)
 
     rep = sub.add_parser("reproduce", help="run every paper experiment and write report.md",
                          description="Run the paper's experiments (both controllers where the paper compares them) "
