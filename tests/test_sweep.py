@@ -304,8 +304,9 @@ def _journal_ids(out: Path) -> list[str]:
 
 @pytest.mark.parametrize("how", ["sigint", "sigkill"])
 def test_interrupted_sweep_resumes_to_the_uninterrupted_table(reference, sweep_file, tmp_path, how):
-    """Kill the CLI once the first rows are on disk (Ctrl-C to the process group, or kill -9 of the
-    group), rerun the same command: the table equals the uninterrupted one, every point exactly once."""
+    """Stop the CLI once the first rows are on disk: Ctrl-C to its process group, or kill -9 of the
+    coordinating process alone. No process may outlive it, and rerunning the same command gives the
+    uninterrupted table with every point computed exactly once."""
     _, ref = reference
     out = tmp_path / "out"
     proc = subprocess.Popen(_cli(sweep_file, out, "--workers", "2"), cwd=ROOT, env=_env(), start_new_session=True,
@@ -313,7 +314,10 @@ def test_interrupted_sweep_resumes_to_the_uninterrupted_table(reference, sweep_f
     deadline = time.monotonic() + 120
     while len(_journal_ids(out)) < 1 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGINT if how == "sigint" else signal.SIGKILL)
+    if how == "sigint":
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.kill()
     stdout, stderr = proc.communicate(timeout=60)
     done = len(_journal_ids(out))
     assert 1 <= done < N_POINTS, (done, stdout, stderr)
@@ -321,16 +325,17 @@ def test_interrupted_sweep_resumes_to_the_uninterrupted_table(reference, sweep_f
         assert proc.returncode == EXIT_INTERRUPTED, stderr
         assert "rerun the same command to resume" in stderr and f"{done} of {N_POINTS} points are saved" in stderr
         assert len(_parquet_rows(out)) == done  # consolidated on the way out
-        for _ in range(100):  # the workers and the fork server went with it
-            try:
-                os.killpg(proc.pid, 0)
-            except ProcessLookupError:
-                break
-            time.sleep(0.05)
-        else:
-            pytest.fail("worker processes outlived the interrupted sweep")
     else:
         assert proc.returncode == -signal.SIGKILL
+    for _ in range(200):  # the workers (stopped, or their watchdog) and the fork server went with it
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail("worker processes outlived the sweep")
     rerun = subprocess.run(_cli(sweep_file, out, "--workers", "2"), cwd=ROOT, env=_env(), capture_output=True,
                            text=True, timeout=300)
     assert rerun.returncode == EXIT_OK, rerun.stderr

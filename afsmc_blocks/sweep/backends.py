@@ -18,6 +18,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import threading
+import time
 import uuid
 from collections import deque
 from collections.abc import Callable, Iterator
@@ -38,9 +40,35 @@ class SweepBackendError(AFSMCError):
     """The workers cannot go on (lost scheduler, workers that keep dying); finished points are saved."""
 
 
-def _ignore_sigint() -> None:
-    """Worker initializer: Ctrl-C reaches the whole process group; only the coordinator handles it."""
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:  # a killed coordinator not yet reaped by its parent is a zombie: gone all the same
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
+
+
+def _watch(coordinator: int) -> None:
+    while _alive(coordinator):
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def _init_worker(coordinator: int) -> None:
+    """Worker initializer.
+
+    Ctrl-C reaches the whole process group: only the coordinator handles it (and stops the workers).
+    If the coordinator is killed outright (``kill -9``), nothing would ever stop a worker blocked on
+    its task queue (it holds both ends of the queue's pipe), so a watchdog thread exits the worker.
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    threading.Thread(target=_watch, args=(coordinator,), daemon=True, name="afsmc-sweep-watchdog").start()
 
 
 def _context():
@@ -81,7 +109,8 @@ class LocalBackend:
         """Nothing to release (each run shuts its pool down)."""
 
     def _pool(self, n: int) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(max_workers=n, mp_context=_context(), initializer=_ignore_sigint)
+        return ProcessPoolExecutor(max_workers=n, mp_context=_context(), initializer=_init_worker,
+                                   initargs=(os.getpid(),))
 
     @staticmethod
     def _stop(pool: ProcessPoolExecutor, kill: bool) -> None:

@@ -179,8 +179,12 @@ class SweepStore:
                 data = handle.read()
                 if data and not data.endswith(b"\n"):  # a torn last line: cut it off
                     handle.truncate(data.rfind(b"\n") + 1)
-            for line in path.read_text().splitlines():
-                row = json.loads(line)
+            for number, line in enumerate(path.read_text().splitlines(), start=1):
+                try:
+                    row = json.loads(line)
+                except ValueError:
+                    raise SweepError(f"{path}:{number}: not a JSON row (edited by hand?); fix or delete that line "
+                                     "(its point is then computed again)") from None
                 if row["id"] not in self._ids:
                     self.stale += 1
                 else:  # the last row of a point wins (a point is written twice only by --retry-errors)
