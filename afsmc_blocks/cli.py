@@ -100,9 +100,10 @@ def _sweep(args) -> int:
         raise SweepError(f"--metric: unknown metric '{args.metric}'; known: {', '.join(METRICS)}")
     out = Path(args.out) if args.out else Path("runs") / spec.name
     total = spec.n_points
-    print(f"{spec.name}: {spec.description or spec.scenario_path.name} — {total} points "
-          f"({' x '.join(str(len(a.values)) for a in spec.grid) or '1'} grid"
-          f"{f' x {spec.draws} draws' if spec.random else ''}), base scenario {spec.scenario_path.name}")
+    shape = [f"{' x '.join(str(len(a.values)) for a in spec.grid)} grid"] if spec.grid else []
+    shape += [f"{spec.draws} draws"] if spec.random else []
+    print(f"{spec.name}: {spec.description or spec.scenario_path.name} — {total} points ({' x '.join(shape)}), "
+          f"base scenario {spec.scenario_path.name}")
     for note in spec.notes:
         print(f"note: {note}")
     previous = signal.getsignal(signal.SIGTERM)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -99,7 +100,7 @@ def _task(spec: SweepSpec, point: Point) -> dict:
 
 def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None, scheduler: str | None = None,
               progress: bool = False, retry_errors: bool = False, consolidate_every: float = 10.0,
-              log=None) -> SweepResult:
+              log: Callable[[str], None] | None = None) -> SweepResult:
     """Run the points of ``spec`` that ``out_dir`` does not hold yet.
 
     Everything is checked before anything is written: the sweep's points (every point's scenario is

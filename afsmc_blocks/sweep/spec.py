@@ -387,7 +387,7 @@ def _grid_values(source: str, where: str, value) -> tuple:
             values = np.geomspace(start, stop, num)
         else:
             values = np.linspace(start, stop, num)
-        return tuple(float(v) for v in values)
+        return tuple(float(f"{v:.12g}") for v in values)  # 0.3, not 0.30000000000000004, in ids and tables
     if not isinstance(value, list):
         raise _fail(source, where, f"a grid axis is a list of values or {{ start, stop, num }}, got {value!r} (a "
                     "value shared by every point goes into [fixed])")
