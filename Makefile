@@ -20,7 +20,7 @@ demo: $(STAMP)
 	$(VENV)/bin/afsmc reproduce --out runs/reproduce --engine flat
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check afsmc_blocks tests
+	$(VENV)/bin/ruff check afsmc_blocks tests benchmarks
 
 test: $(STAMP) lint
 	MPLBACKEND=Agg $(PY) -m pytest -q

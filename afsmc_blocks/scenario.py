@@ -34,13 +34,13 @@ from __future__ import annotations
 
 import copy
 import difflib
+import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 
 from .controllers import ADAPTIVE_SIGNS, PHI_MODES, VARIANTS, ControllerSettings, afsmc_controller
 from .errors import AFSMCError, SingularPhiError
@@ -49,14 +49,14 @@ from .graph import CommunicationGraph, graph_from_arrays, named_graph
 from .network import AgentSpec, Network, build_network
 from .plants import get_plant
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario", "apply_overrides", "ENGINES"]
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario", "apply_overrides", "ENGINES", "SCHEMA"]
 
 #: ``auto`` picks the flattened engine for more than 10 agents; ``fmu`` co-simulates agent FMUs.
 ENGINES = ("auto", "blocks", "flat", "fmu")
 _GRAPH_KINDS = ("chain", "star", "bidir", "random_tree", "explicit")
 
-# the schema: every key a file may use, with its default (None: no default / optional)
-_SCHEMA: dict[str, Any] = {
+#: Every key a scenario file may use, with its default (None: no default / optional).
+SCHEMA: dict[str, Any] = {
     "name": None,
     "description": "",
     "reference": None,
@@ -340,7 +340,7 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     ScenarioError
         Naming the file, the key and the fix, for the first problem found.
     """
-    raw = _merge(source, "", _SCHEMA, data)
+    raw = _merge(source, "", SCHEMA, data)
     if not raw["name"] or not isinstance(raw["name"], str):
         raise _fail(source, "name", "every scenario needs a name = \"...\"")
     try:

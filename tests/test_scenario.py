@@ -9,7 +9,9 @@ import pytest
 from afsmc_blocks.run import run_scenario
 from afsmc_blocks.scenario import ScenarioError, apply_overrides, load_scenario, parse_scenario
 
-DIAGRAMS = sorted(glob.glob(str(Path(__file__).resolve().parents[1] / "diagrams" / "*.toml")))
+# scenario files; diagrams/sweep_*.toml are sweep files (tests/test_sweep.py)
+DIAGRAMS = sorted(p for p in glob.glob(str(Path(__file__).resolve().parents[1] / "diagrams" / "*.toml"))
+                  if not Path(p).name.startswith("sweep_"))
 PAPER = Path(__file__).resolve().parents[1] / "diagrams" / "quadrotor_paper.toml"
 
 

@@ -414,7 +414,8 @@ def test_curves_and_histograms(tmp_path):
 
 
 def test_example_sweep_files_are_valid():
-    for name, points in (("sweep_delay_margin.toml", 24), ("sweep_quadrotor_inertia.toml", 200)):
+    for name, points in (("sweep_delay_margin.toml", 24), ("sweep_bidir_margin.toml", 16),
+                         ("sweep_quadrotor_inertia.toml", 200)):
         spec = load_sweep(DIAGRAMS / name)
         assert spec.n_points == points and not spec.notes
     spec = load_sweep(DIAGRAMS / "sweep_quadrotor_inertia.toml")

@@ -50,16 +50,16 @@ import difflib
 import hashlib
 import json
 import re
+import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import tomllib
 
 from ..plants import get_plant
-from ..scenario import _SCHEMA, ScenarioError
+from ..scenario import SCHEMA, ScenarioError
 
 __all__ = ["SweepError", "GridAxis", "RandomAxis", "SweepSpec", "load_sweep", "parse_sweep", "set_key",
            "get_key", "DISTRIBUTIONS", "METRICS"]
@@ -325,7 +325,7 @@ def _known_axes(base: Mapping, source: str) -> list[str]:
             elif path not in _NOT_AXES:
                 keys.append(path)
 
-    walk(_SCHEMA, "")
+    walk(SCHEMA, "")
     keys = [k for k in keys if k not in ("plant.parameters", "plant.model_parameters", "generate.spread",
                                          "generate.leader")]
     try:
@@ -435,7 +435,7 @@ def _nominal(base: Mapping, key: str) -> Any:
         return plant.definition.parameters.get(parts[-1])
     if parts[-2] in ("initial", "spread", "leader"):
         return 0.0
-    return get_key(_SCHEMA, key)
+    return get_key(SCHEMA, key)
 
 
 def _random_axis(source: str, where: str, key: str, value, base: Mapping) -> RandomAxis:
