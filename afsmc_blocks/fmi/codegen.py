@@ -4,7 +4,7 @@ The generated ``model.h`` holds only what is specific to the model (see the head
 ``fmus/fmi2_template.c`` for the contract): sizes, start values, value-reference tables, and the
 three functions ``model_initialize``, ``model_evaluate`` and ``model_domain_violation``. Each
 stage of the model's equations is reduced with common-subexpression elimination
-(:func:`sympy.cse`) and printed with :class:`sympy.printing.c.C99CodePrinter`; floating-point
+(:func:`sympy.cse`) and printed with :mod:`afsmc_blocks.codegen_c` (a C99 printer); floating-point
 constants are printed with the shortest representation that reads back as the same double.
 """
 
@@ -12,9 +12,7 @@ from __future__ import annotations
 
 import json
 
-import sympy as sp
-from sympy.printing.c import C99CodePrinter
-
+from ..codegen_c import CPrinter, emit_stages
 from .model import ExportModel
 
 __all__ = ["generate_header", "GUID_PLACEHOLDER"]
@@ -23,25 +21,6 @@ __all__ = ["generate_header", "GUID_PLACEHOLDER"]
 GUID_PLACEHOLDER = "@GUID@"
 
 _CAUSALITY = {"parameter": "VAR_PARAMETER", "input": "VAR_INPUT"}
-
-
-class _Printer(C99CodePrinter):
-    """C99 printer whose floats read back exactly and whose symbols print as their C names.
-
-    Mapping symbols at print time (instead of substituting them) keeps sympy from rebuilding,
-    and re-simplifying, every ``Max`` of the safe softmax.
-    """
-
-    def __init__(self, names: dict):
-        super().__init__()
-        self.names = names
-
-    def _print_Float(self, expr):
-        return repr(float(expr))
-
-    def _print_Symbol(self, expr):
-        name = self.names.get(expr)
-        return name if name is not None else super()._print_Symbol(expr)
 
 
 def _c_string(text: str) -> str:
@@ -53,20 +32,10 @@ def _table(ctype: str, name: str, size: str, values: list[str]) -> str:
     return f"static const {ctype} {name}[{size}] = {{\n    {body}\n}};\n"
 
 
-def _evaluate_body(model: ExportModel, printer: _Printer) -> list[str]:
+def _evaluate_body(model: ExportModel, printer: CPrinter) -> list[str]:
     names = printer.names
     names.update({sym: f"r[{model.index[name]}]" for name, sym in model.symbols.items()})
-    lines, count = [], 0
-    for s, stage in enumerate(model.stages):
-        temps, reduced = sp.cse([rhs for _, rhs in stage], symbols=sp.numbered_symbols(f"__t{s}_"))
-        lines.append(f"    /* stage {s + 1} */")
-        for k, (tsym, texpr) in enumerate(temps):
-            names[tsym] = f"t{s}_{k}"
-            lines.append(f"    const fmi2Real t{s}_{k} = {printer.doprint(texpr)};")
-        for (lhs, _), expr in zip(stage, reduced):
-            cname, count = f"v{count}", count + 1
-            lines.append(f"    const fmi2Real {cname} = {printer.doprint(expr)};  /* {lhs} */")
-            names[lhs] = cname
+    lines = emit_stages(model.stages, printer, ctype="fmi2Real")
     lines.append("    /* outputs and derivatives */")
     for name, sym in model.targets.items():
         value = names.get(sym)
@@ -92,7 +61,7 @@ def generate_header(model: ExportModel, identifier: str, guid: str = GUID_PLACEH
     str
         C source, to be included by ``fmus/fmi2_template.c``.
     """
-    printer = _Printer({})
+    printer = CPrinter({})
     variables = model.variables
     states, derivatives = model.states, model.derivatives
     inputs = model.names("input")
