@@ -45,7 +45,9 @@ def symbolic_basis(s: sp.Expr, settings: ControllerSettings, safe: bool) -> list
     basis = settings.basis
     logits = [-((s - sp.Float(c)) / sp.Float(basis.sigma)) ** 2 for c in basis.centres]
     if safe:
-        top = sp.Max(*logits)
+        # evaluate=False: sympy would only search for dominated logits (there are none: each one is the
+        # largest somewhere), which takes seconds per channel; the arguments keep sympy's canonical order
+        top = sp.Max(*logits, evaluate=False)
         logits = [lg - top for lg in logits]
     mu = [sp.exp(lg) for lg in logits]
     total = sp.Add(*mu)
