@@ -102,14 +102,35 @@ class AgentSpec:
         return z0
 
 
+class _LazyDiagram:
+    """The ``system`` field of :class:`Network`: the ``ct.interconnect`` diagram, built on first access.
+
+    python-control's ``interconnect`` builds dense connection maps (about 3 GB and 32 s for 300
+    quadrotors), and the flattened engine never reads them. So :func:`build_network` only records
+    its arguments, and the diagram is built, once, by the first reader of ``network.system``.
+    """
+
+    def __get__(self, network, owner=None):
+        if network is None:
+            return self
+        system = network.__dict__.get("_system")
+        if system is None:
+            if network._wiring is None:
+                raise ValueError("this Network has neither a diagram nor the wiring to build one")
+            system = network.__dict__["_system"] = ct.interconnect(**network._wiring)
+        return system
+
+    def __set__(self, network, system) -> None:
+        # the dataclass passes the descriptor itself when no diagram is given
+        network.__dict__["_system"] = None if isinstance(system, _LazyDiagram) else system
+
+
 @dataclass(eq=False)
 class Network:
     """A wired network: the python-control diagram and what the engines need to run it.
 
     Attributes
     ----------
-    system : control.InterconnectedSystem
-        The diagram, with outputs ``agent<i>_<signal>[k]``.
     graph : CommunicationGraph
     agents : list of AgentSpec
     delays : dict (sender, receiver) -> float
@@ -121,10 +142,15 @@ class Network:
     settings : ControllerSettings
         Network-wide controller settings (an agent's own settings take precedence).
     blocks : dict name -> block
-        Every block of the diagram.
+        Every block of the diagram, in the diagram's order.
+    name : str
+        Name of the diagram.
+    system : control.InterconnectedSystem
+        The diagram, with outputs ``agent<i>_<signal>[k]``. Built on first access (it is costly
+        at large N, and the flattened engine does not need it); :attr:`has_system` tells
+        whether it exists yet.
     """
 
-    system: ct.InterconnectedSystem
     graph: CommunicationGraph
     agents: list[AgentSpec]
     delays: dict[tuple[int, int], float]
@@ -132,6 +158,14 @@ class Network:
     reference: np.ndarray
     settings: ControllerSettings = field(default_factory=ControllerSettings)
     blocks: dict[str, ct.InputOutputSystem] = field(default_factory=dict)
+    name: str = "network"
+    system: ct.InterconnectedSystem | None = field(default=_LazyDiagram(), repr=False)
+    _wiring: dict | None = field(default=None, repr=False)
+
+    @property
+    def has_system(self) -> bool:
+        """True once the diagram exists (given, or built by a reader of :attr:`system`)."""
+        return self.__dict__.get("_system") is not None
 
     @property
     def n_agents(self) -> int:
@@ -145,7 +179,7 @@ class Network:
         steady state of the constant pre-history (SPEC §10).
         """
         parts = []
-        for block in self.system.syslist:
+        for block in self.blocks.values():  # the diagram's block order, without building it
             if hasattr(block, "afsmc_initial_state"):
                 parts.append(block.afsmc_initial_state)
             else:
@@ -182,6 +216,8 @@ def build_network(graph: CommunicationGraph, agents: Sequence[AgentSpec], *,
                   delay_model: str = "exact", pade_order: int = 3,
                   settings: ControllerSettings | None = None, name: str = "network") -> Network:
     """Wire plants, controllers and delay links into one ``ct.interconnect`` diagram.
+
+    The diagram itself is built on first access to ``network.system`` (see :class:`Network`).
 
     Parameters
     ----------
@@ -271,8 +307,7 @@ def build_network(graph: CommunicationGraph, agents: Sequence[AgentSpec], *,
     receivers = {j for j, _ in delays}
     ignore = [f"afsmc{i}.{fld}[{c}]" for i in range(1, len(agents) + 1) if i not in receivers
               for fld in ("x1", "x2") for c in range(agents[i - 1].plant.n)]
-    system = ct.interconnect(list(blocks.values()), connections=connections, inplist=[],
-                             outlist=outlist, outputs=outputs, ignore_outputs=ignore or None,
-                             name=name, params={})
-    return Network(system=system, graph=graph, agents=agents, delays=delays, delay_model=delay_model,
-                   reference=ref, settings=settings, blocks=blocks)
+    wiring = dict(syslist=list(blocks.values()), connections=connections, inplist=[], outlist=outlist,
+                  outputs=outputs, ignore_outputs=ignore or None, name=name, params={})
+    return Network(graph=graph, agents=agents, delays=delays, delay_model=delay_model, reference=ref,
+                   settings=settings, blocks=blocks, name=name, _wiring=wiring)
