@@ -21,7 +21,8 @@ from .fuzzy import MF_LABELS, FuzzyBasis, gaussian_basis
 from .plants.base import Plant
 
 __all__ = ["ControllerSettings", "afsmc_controller", "AFSMCLaw", "OwnTerms", "Sliding", "PACKET_FIELDS", "VARIANTS",
-           "PHI_MODES", "ADAPTIVE_SIGNS", "controller_state_names", "initial_controller_state"]
+           "PHI_MODES", "ADAPTIVE_SIGNS", "controller_state_names", "initial_controller_state", "non_finite_signals",
+           "singular_phi"]
 
 #: The broadcast packet of every agent (SPEC §7), in this order.
 PACKET_FIELDS = ("x1", "x2", "f1", "Jf", "s")
@@ -99,6 +100,37 @@ def _settings_key(settings: ControllerSettings) -> tuple:
             value = (value.centres.tobytes(), value.sigma)
         values.append(value)
     return tuple(values)
+
+
+def non_finite_signals(t: float, agent: int) -> SimulationDivergedError:
+    """The error of a law whose inputs are not finite (also raised for the compiled flat engine).
+
+    Parameters
+    ----------
+    t : float
+        Time of the evaluation.
+    agent : int
+        The agent (from 1).
+    """
+    return SimulationDivergedError(t, agent, "non-finite signals reached the controller: "
+                                   "the closed loop diverged within a step")
+
+
+def singular_phi(t: float, agent: int, det: float, x: np.ndarray) -> SingularPhiError:
+    """The error of a singular ``Phi`` (also raised for the compiled flat engine).
+
+    Parameters
+    ----------
+    t : float
+        Time of the evaluation.
+    agent : int
+        The agent (from 1).
+    det : float
+        ``det Phi``.
+    x : ndarray, shape (4n,)
+        The agent's cascaded state.
+    """
+    return SingularPhiError(t, agent, f"Phi is singular (det = {det:.3g}) at x = {np.round(x, 6).tolist()}")
 
 
 class OwnTerms(NamedTuple):
@@ -254,9 +286,7 @@ class AFSMCLaw:
         for a in arrays:
             finite &= np.isfinite(a.reshape(self.size, -1)).all(axis=1)
         if not finite.all():
-            agent = int(self.agents[np.argmin(finite)])
-            raise SimulationDivergedError(t, agent, "non-finite signals reached the controller: "
-                                          "the closed loop diverged within a step")
+            raise non_finite_signals(t, int(self.agents[np.argmin(finite)]))
 
     def own_terms(self, t: float, x: np.ndarray, w: np.ndarray, *, strict: bool = True) -> OwnTerms:
         """``f1``, ``Jf`` and ``Phi`` of every agent from its own state and model.
@@ -392,8 +422,7 @@ class AFSMCLaw:
             out = np.linalg.solve(np.where(singular[:, None, None], np.eye(n), phi), rhs[:, :, None])[:, :, 0]
         for k in np.flatnonzero(singular) if singular.any() else ():
             if strict:
-                raise SingularPhiError(t, int(self.agents[k]), f"Phi is singular (det = {det[k]:.3g}) at "
-                                       f"x = {np.round(own.x[k], 6).tolist()}")
+                raise singular_phi(t, int(self.agents[k]), det[k], own.x[k])
             finite = np.isfinite(phi[k]).all() and np.isfinite(rhs[k]).all()
             out[k] = np.linalg.pinv(phi[k]) @ rhs[k] if finite else np.nan
         return out
