@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from .controllers import VARIANTS
+from .flat import BACKENDS
 from .scenario import ENGINES
 
 __all__ = ["main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED"]
@@ -34,7 +35,7 @@ def _run(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     print(f"{scenario.name}: {scenario.description or scenario.plant} — {scenario.n_agents} agents, "
           f"controller {scenario.settings.variant}, engine {scenario.resolved_engine()}, horizon {scenario.horizon} s")
-    outcome = run_scenario(scenario, out, progress=True)
+    outcome = run_scenario(scenario, out, progress=True, backend=args.backend)
     print(outcome.table())
     timing = outcome.document["timing"]
     print(f"build {timing['build_s']:.2f} s, simulate {timing['simulate_s']:.2f} s; wrote {out}/")
@@ -94,6 +95,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output folder (default: runs/<scenario-name>/)")
     run.add_argument("--controller", choices=VARIANTS, help="controller variant (overrides controller.variant)")
     run.add_argument("--engine", choices=ENGINES, help="simulation engine (overrides simulation.engine)")
+    run.add_argument("--backend", choices=BACKENDS, default="auto",
+                     help="how the flat engine runs: compiled C (gcc, cached) or numpy; auto = C when gcc is "
+                          "installed and the links are exact (default)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario key (dotted, TOML value); short forms: delay=T, "
                           "graph=chain|star|bidir, agents=N (scenarios with [generate]). Repeatable.")

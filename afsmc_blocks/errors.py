@@ -6,6 +6,7 @@ __all__ = [
     "AFSMCError", "GraphError", "NotSquareError", "NegativeWeightError", "SelfLoopError",
     "NoPinnedAgentError", "UnreachableAgentsError", "AgentCountError", "DelayError",
     "SimulationDivergedError", "SingularPhiError", "AlgebraicLoopError", "ExactDelayOutsideEngineError",
+    "CompiledBackendError",
 ]
 
 
@@ -88,3 +89,8 @@ class SimulationDivergedError(AFSMCError):
 
 class SingularPhiError(SimulationDivergedError):
     """``Phi_i`` (the u-coefficient of the sliding dynamics) became singular."""
+
+
+class CompiledBackendError(AFSMCError):
+    """The compiled (C) backend of the flat engine cannot run this network here: a feature it does not
+    support, no C compiler, or a failed compilation. ``backend="numpy"`` runs every network."""

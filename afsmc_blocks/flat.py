@@ -29,12 +29,12 @@ import scipy.sparse as sparse
 
 from .controllers import PACKET_FIELDS, AFSMCLaw
 from .delay import pade_delay
-from .errors import SimulationDivergedError
+from .errors import CompiledBackendError, SimulationDivergedError
 from .network import AGENT_SIGNALS, Network, signal_label
 from .plants.base import Plant
-from .simulate import SimulationResult, _check_horizon, _initial_vector, _run_rk4, _time_grid
+from .simulate import SimulationResult, _check_horizon, _drive, _initial_vector, _RK4Run, _run_rk4, _time_grid
 
-__all__ = ["simulate_flat", "flat_system"]
+__all__ = ["simulate_flat", "flat_system", "resolve_backend", "BACKENDS"]
 
 
 class _Rows:
@@ -128,10 +128,12 @@ class _FlatNetwork:
                                     for c in range(self.n)] for j, i in self.links], dtype=int).reshape(-1, 5 * self.n)
         self.groups = self._build_groups(network, offsets, out_index)
 
-    def check_layout(self, system) -> None:
-        """Raise unless ``system`` (the network's diagram) has exactly this layout of states and outputs."""
-        if system is None:
+    def check_layout(self, network: Network) -> None:
+        """Raise unless the network's diagram, if it has been built, has exactly this layout of states and
+        outputs (a diagram not built yet is not built here: the flat engine does not need it)."""
+        if not network.has_system:
             return
+        system = network.system
         for what, ours, theirs in (("states", self.state_labels, system.state_labels),
                                    ("outputs", self.output_labels, system.output_labels)):
             if list(theirs) != ours:
@@ -313,14 +315,57 @@ def _pade_order_of(network: Network) -> int | None:
     return 1  # every link has T = 0: Padé or exact, they are identities
 
 
+#: The backends of :func:`simulate_flat`: ``auto`` (C when it can, else numpy), ``numpy`` and ``c``.
+BACKENDS = ("auto", "numpy", "c")
+
+
+def resolve_backend(network: Network, backend: str = "auto") -> str:
+    """The backend :func:`simulate_flat` runs a network with: ``numpy`` or ``c``.
+
+    Parameters
+    ----------
+    network : Network
+        From :func:`~afsmc_blocks.network.build_network`.
+    backend : {"auto", "numpy", "c"}
+        ``auto`` is ``c`` when gcc is installed and the network has exact links, else ``numpy``.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    CompiledBackendError
+        For ``c`` when the network has Padé links or there is no C compiler.
+    ValueError
+        For an unknown backend.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown flat-engine backend '{backend}'; choose one of: {', '.join(BACKENDS)}")
+    if backend == "numpy":
+        return backend
+    from .flat_compiled import unsupported_reason
+
+    reason = unsupported_reason(pade=_pade_order_of(network) is not None)
+    if reason is None:
+        return "c"
+    if backend == "c":
+        raise CompiledBackendError(f"backend='c' cannot run this network: {reason}; use backend='numpy'")
+    return "numpy"
+
+
 def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None, output_step: float | None = None,
-                  progress: bool = False, consistent_start: bool | None = None) -> SimulationResult:
-    """Simulate a network with the flattened, vectorised engine.
+                  progress: bool = False, consistent_start: bool | None = None,
+                  backend: str = "auto") -> SimulationResult:
+    """Simulate a network with the flattened engine.
 
     Same semantics, step and samples as :func:`afsmc_blocks.simulate` (exact delays by the
     method of steps, RK4, constant pre-history ``P(0)``; Padé links as states for a network
-    built with ``delay_model="pade"``), so the results compare column by column; the cost
-    grows with the number of groups of agents sharing a plant and settings, not with N.
+    built with ``delay_model="pade"``), so the results compare column by column. The numpy
+    backend evaluates the agents that share a plant and settings together (its cost grows
+    with the number of such groups, not with N); the C backend
+    (:mod:`afsmc_blocks.flat_compiled`) runs the whole integration in C generated from the
+    symbolic definitions, and compiles it once per kind of agent, whatever N is.
 
     Parameters
     ----------
@@ -331,7 +376,8 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
     dt : float, default 1e-3
         Largest integration step; the step used divides every delay (``result.step``).
     x0 : array_like, optional
-        Initial state in the order of ``network.system.state_labels`` (default: the network's).
+        Initial state in the order of ``network.system.state_labels`` (default: the network's; the
+        diagram is not built for that, the order is known from the blocks).
     output_step : float, optional
         Spacing of the stored samples (rounded to a multiple of the step; default: every step).
     progress : bool, default False
@@ -339,6 +385,11 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
     consistent_start : bool, optional
         Put Padé link states at the steady state of the constant pre-history (default: True
         unless ``x0`` is given).
+    backend : {"auto", "numpy", "c"}, default "auto"
+        ``c`` compiles the network's kinds of agents with gcc (cached; see
+        :mod:`afsmc_blocks.flat_compiled`) and runs in C; it supports exact links only, so
+        Padé networks stay on numpy. ``auto`` uses ``c`` when gcc is installed and the network
+        is supported, else ``numpy``.
 
     Returns
     -------
@@ -350,8 +401,12 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
     SimulationDivergedError
         When a state becomes non-finite, a plant leaves its domain or ``Phi`` becomes
         singular (with time and agent).
+    CompiledBackendError
+        For ``backend="c"`` on a network it does not support (Padé links) or without a C compiler.
     DelayError
         If the delays have no common step.
+    ValueError
+        For an unknown backend, a bad horizon or an ``x0`` of the wrong size.
     TypeError
         If ``network`` is not a :class:`~afsmc_blocks.network.Network`.
 
@@ -365,11 +420,14 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
     if not isinstance(network, Network):
         raise TypeError(f"simulate_flat() takes a Network from build_network, got {type(network).__name__}")
     _check_horizon(t_final, dt)
+    backend = resolve_backend(network, backend)
     model = _FlatNetwork(network, _pade_order_of(network))
-    model.check_layout(network.system)
+    model.check_layout(network)
     exact = model.pade_order is None
     h, n_steps, stride = _time_grid(t_final, dt, model.delay if exact else [], output_step)
     X, consistent_start = _initial_vector(len(model.state_labels), model.initial_state, x0, consistent_start)
+    if backend == "c":
+        return _run_compiled(model, X, h, n_steps, stride, progress)
 
     L, n = len(model.links), model.n
     steps = np.rint(model.delay / h).astype(int) if exact else np.zeros(L, dtype=int)
@@ -407,7 +465,38 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
             if consistent_start:
                 model.rest(X, start.packets)
         run = _run_rk4(stage, X, h, n_steps, stride, sample=model.sample, check=model.check, progress=progress)
-    return run.result(model, h, rhs_evaluations=run.evaluations + passes, history_bytes=ring.nbytes)
+    return run.result(model, h, rhs_evaluations=run.evaluations + passes, history_bytes=ring.nbytes,
+                      backend="numpy")
+
+
+def _run_compiled(model: _FlatNetwork, X: np.ndarray, h: float, n_steps: int, stride: int,
+                  progress: bool) -> SimulationResult:
+    """:func:`simulate_flat`'s run with the C backend (exact links): the same start, steps and samples."""
+    from .flat_compiled import CompiledRun, chunk_planner
+
+    run = CompiledRun(model, h, stride)
+    run.allocate(n_steps)
+    run.start(X)  # the t = 0 packets fill the ring (SPEC §10: the pre-history is P(0))
+
+    class Position:
+        """The kernel's own step count: right even when Ctrl-C lands between two Python lines."""
+
+        @property
+        def step(self) -> int:
+            return run.step
+
+        @step.setter
+        def step(self, value: int) -> None:
+            pass  # the kernel keeps it
+
+    steps, interrupted = _drive(lambda n0, n1, _: run.advance(X, n0, n1, final=False),
+                                lambda: run.advance(X, n_steps, n_steps, final=True), n_steps, h,
+                                progress=progress, chunk=chunk_planner(), position=Position())
+    k = run.samples
+    samples = _RK4Run(run.t_out[:k], run.y_out[:k], run.x_out[:k], interrupted,
+                      4 * steps + (1 if not interrupted else 0))
+    return samples.result(model, h, rhs_evaluations=samples.evaluations + 1, history_bytes=run.history_bytes,
+                          backend="c")
 
 
 def flat_system(network: Network, *, pade_order: int | None = None, strict: bool = True,
@@ -468,7 +557,7 @@ def flat_system(network: Network, *, pade_order: int | None = None, strict: bool
     system = ct.nlsys(lambda t, x, u, params: evaluate(t, np.asarray(x, dtype=float)).xdot,
                       lambda t, x, u, params: model.sample(evaluate(t, np.asarray(x, dtype=float))),
                       inputs=0, outputs=model.output_labels, states=model.state_labels,
-                      name=name or f"{getattr(network.system, 'name', 'network')}_flat", params={})
+                      name=name or f"{network.name}_flat", params={})
     x0 = model.initial_state.copy()
     with np.errstate(all="ignore"):
         model.rest(x0, model.current(0.0, x0).packets)

@@ -6,7 +6,8 @@ The run folder holds ``trajectories.csv`` (``t`` and one column per signal,
 
 ``metrics.json``::
 
-    {"scenario": str, "controller": str, "engine": str, "diverged": bool, "error": str | null,
+    {"scenario": str, "controller": str, "engine": str, "backend": "numpy" | "c" | null,
+     "diverged": bool, "error": str | null,
      "agents": {"<i>": {"role": "leader" | "follower",
                         "channels": [{"rise_time": s, "t10": s, "t90": s, "overshoot_pct": %,
                                       "undershoot_pct": %, "peak": value, "settling_time": s,
@@ -25,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import SimulationDivergedError
+from .flat import resolve_backend
 from .network import Network
 from .report import format_metrics_table, network_metrics, plot_network
 from .scenario import Scenario
@@ -83,7 +85,7 @@ def channel_names(scenario: Scenario):
 
 
 def metrics_document(scenario: Scenario, network: Network, metrics: dict | None, timing: dict,
-                     error: Exception | None = None, engine: str = "blocks") -> dict:
+                     error: Exception | None = None, engine: str = "blocks", backend: str | None = None) -> dict:
     """The ``metrics.json`` content of a run.
 
     Parameters
@@ -98,8 +100,10 @@ def metrics_document(scenario: Scenario, network: Network, metrics: dict | None,
         The divergence, if any.
     engine : str
         The engine that ran.
+    backend : str, optional
+        The flat engine's backend that ran (``numpy`` or ``c``).
     """
-    doc = {"scenario": scenario.name, "controller": scenario.settings.variant, "engine": engine,
+    doc = {"scenario": scenario.name, "controller": scenario.settings.variant, "engine": engine, "backend": backend,
            "diverged": error is not None, "error": None if error is None else str(error),
            "agents": {}, "sync": None, "timing": timing}
     if metrics is not None:
@@ -114,7 +118,8 @@ def metrics_document(scenario: Scenario, network: Network, metrics: dict | None,
     return doc
 
 
-def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, engine: str | None = None) -> RunOutcome:
+def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, engine: str | None = None,
+                 backend: str = "auto") -> RunOutcome:
     """Build and simulate a scenario; write its run folder when ``out_dir`` is given.
 
     Parameters
@@ -128,6 +133,9 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
     engine : str, optional
         ``blocks``, ``flat`` or ``fmu`` (co-simulation of agent FMUs, communication step ``dt``);
         default: the scenario's choice.
+    backend : {"auto", "numpy", "c"}
+        The flat engine's backend (:func:`~afsmc_blocks.flat.simulate_flat`); other engines take
+        only ``auto``.
 
     Returns
     -------
@@ -136,10 +144,15 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
         only ``metrics.json`` with ``"diverged": true`` and the message.
     """
     engine = engine or scenario.resolved_engine()
+    if engine != "flat" and backend != "auto":
+        raise ValueError(f"backend '{backend}' is for the flat engine; this run uses engine '{engine}' "
+                         "(add --engine flat)")
     t0 = time.perf_counter()
     network = scenario.build()
     t1 = time.perf_counter()
-    kwargs = {} if engine == "blocks" else {"engine": engine}
+    if engine == "flat":
+        backend = resolve_backend(network, backend)
+    kwargs = {} if engine == "blocks" else {"engine": engine, "backend": backend}
     result = metrics = error = None
     try:
         if engine == "fmu":  # every agent a Co-Simulation FMU, stepped by afsmc_blocks.fmi's master
@@ -155,7 +168,7 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
         error = exc
     t2 = time.perf_counter()
     timing = {"build_s": t1 - t0, "simulate_s": t2 - t1}
-    doc = metrics_document(scenario, network, metrics, timing, error, engine)
+    doc = metrics_document(scenario, network, metrics, timing, error, engine, backend if engine == "flat" else None)
     outcome = RunOutcome(scenario, network, result, metrics, doc, error)
     if out_dir is not None:
         out = Path(out_dir)

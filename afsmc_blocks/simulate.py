@@ -219,6 +219,8 @@ class SimulationResult:
         Right-hand-side evaluations of the whole network (four per RK4 step, plus the start).
     history_bytes : int
         Memory held by the exact-delay history (bounded by the longest delay, not the horizon).
+    backend : str or None
+        The flat engine's backend that ran (``numpy`` or ``c``); None for the block engine.
     """
 
     t: np.ndarray
@@ -230,6 +232,7 @@ class SimulationResult:
     interrupted: bool = False
     rhs_evaluations: int = 0
     history_bytes: int = 0
+    backend: str | None = None
     _index: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
@@ -288,7 +291,7 @@ def _network_parts(model):
 
 def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: float | None = None,
              progress: bool = False, consistent_start: bool | None = None,
-             engine: str = "blocks") -> SimulationResult:
+             engine: str = "blocks", backend: str = "auto") -> SimulationResult:
     """Simulate a diagram with exact transport delays.
 
     Parameters
@@ -315,6 +318,11 @@ def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: f
         (:func:`afsmc_blocks.flat.simulate_flat`; needs a Network). Both use the same
         step, the same delay semantics and the same samples, so their results compare
         column by column.
+    backend : {"auto", "numpy", "c"}, default "auto"
+        The flat engine's backend (:func:`afsmc_blocks.flat.simulate_flat`): ``c`` runs the
+        whole integration in C generated from the symbolic definitions, ``numpy`` in numpy;
+        ``auto`` uses C when gcc is installed and the network has exact links. The block
+        engine takes only ``auto``.
 
     Returns
     -------
@@ -326,13 +334,18 @@ def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: f
         When a state becomes non-finite or a plant leaves its domain (with time and agent).
     DelayError
         If the delays have no common step.
+    CompiledBackendError
+        For ``backend="c"`` on a network with Padé links, or without a C compiler.
     ValueError
-        For an unknown engine, a bad horizon or step, or an ``x0`` of the wrong size.
+        For an unknown engine or backend, a bad horizon or step, or an ``x0`` of the wrong size.
     TypeError
         If ``model`` is not a diagram, or the flat engine is given a bare diagram.
     """
     if engine not in ENGINES:
         raise ValueError(f"unknown engine '{engine}'; choose one of: {', '.join(ENGINES)}")
+    if engine == "blocks" and backend != "auto":
+        raise ValueError(f"backend='{backend}' selects how the flat engine runs; the block engine has no backends "
+                         "(use engine='flat', or leave backend='auto')")
     if engine == "flat":
         from .flat import simulate_flat
         from .network import Network
@@ -341,7 +354,7 @@ def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: f
             raise TypeError("engine='flat' compiles a Network from build_network (its plants, controllers and "
                             f"graph); got {type(model).__name__}. Run a bare diagram with engine='blocks'")
         return simulate_flat(model, t_final, dt=dt, x0=x0, output_step=output_step, progress=progress,
-                             consistent_start=consistent_start)
+                             consistent_start=consistent_start, backend=backend)
     system, default_x0 = _network_parts(model)
     if system.ninputs:
         raise ValueError(f"diagram '{system.name}' has {system.ninputs} external inputs; "
@@ -452,8 +465,8 @@ class _RK4Run:
 
     Attributes
     ----------
-    times, outputs, states : list
-        One entry per stored sample.
+    times, outputs, states : list or ndarray
+        One entry (row) per stored sample.
     interrupted : bool
         True if Ctrl-C stopped the run.
     evaluations : int
@@ -478,14 +491,74 @@ class _RK4Run:
         **extra
             Further fields of :class:`SimulationResult`.
         """
-        return SimulationResult(t=np.array(self.times), outputs=np.array(self.outputs), states=np.array(self.states),
+        return SimulationResult(t=np.asarray(self.times), outputs=np.asarray(self.outputs),
+                                states=np.asarray(self.states),
                                 output_labels=list(system.output_labels), state_labels=list(system.state_labels),
                                 step=step, interrupted=self.interrupted, **extra)
 
 
+class _Position:
+    """The step a run has reached (read when Ctrl-C stops it)."""
+
+    step = 0
+
+
+def _drive(advance, finish, n_steps: int, h: float, *, progress: bool, chunk, position=None) -> tuple[int, bool]:
+    """Run the steps of an engine in chunks, with a progress bar and Ctrl-C; shared by all engines.
+
+    Parameters
+    ----------
+    advance : callable
+        ``advance(n0, n1, position)`` makes steps ``n0 .. n1 - 1`` and keeps ``position.step`` at the
+        step it is making.
+    finish : callable
+        ``finish()`` after the last step (the final sample).
+    n_steps : int
+        Number of steps.
+    h : float
+        Step, for the message of an interrupted run.
+    progress : bool
+        Show a tqdm progress bar.
+    chunk : callable
+        ``chunk(n0) -> steps`` of the next call of ``advance``.
+    position : object, optional
+        Where ``advance`` keeps its step (attribute ``step``; default a new :class:`_Position`).
+
+    Returns
+    -------
+    steps, interrupted : int, bool
+        The step reached (``n_steps`` when the run finished) and whether Ctrl-C stopped it.
+    """
+    position = position if position is not None else _Position()
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=n_steps, unit="step", desc="simulate", mininterval=0.5)
+    interrupted = False
+    try:
+        n0 = 0
+        while n0 < n_steps:
+            n1 = min(n_steps, n0 + max(1, int(chunk(n0))))
+            advance(n0, n1, position)
+            if bar is not None:
+                bar.update(n1 - n0)
+            n0 = n1
+        position.step = n_steps
+        finish()
+    except KeyboardInterrupt:
+        interrupted = True
+        warnings.warn(f"simulation interrupted at t = {position.step * h:.4g} s; returning the samples so far",
+                      stacklevel=4)
+    finally:
+        if bar is not None:
+            bar.close()
+    return position.step, interrupted
+
+
 def _run_rk4(stage, x: np.ndarray, h: float, n_steps: int, stride: int, *, sample, check,
             progress: bool = False) -> _RK4Run:
-    """Classical fixed-step RK4 with stage callbacks, shared by both engines.
+    """Classical fixed-step RK4 with stage callbacks, shared by the block engine and the numpy flat engine.
 
     Parameters
     ----------
@@ -512,15 +585,12 @@ def _run_rk4(stage, x: np.ndarray, h: float, n_steps: int, stride: int, *, sampl
     _RK4Run
     """
     times, outs, states = [], [], []
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
+    current = [x]
 
-        bar = tqdm(total=n_steps, unit="step", desc="simulate", mininterval=0.5)
-    interrupted = False
-    n = 0
-    try:
-        for n in range(n_steps):
+    def advance(n0: int, n1: int, position: _Position) -> None:
+        x = current[0]
+        for n in range(n0, n1):
+            position.step = n
             t = n * h
             k1, aux = stage(n, 0, t, x)
             if n % stride == 0:
@@ -531,22 +601,19 @@ def _run_rk4(stage, x: np.ndarray, h: float, n_steps: int, stride: int, *, sampl
             k3 = stage(n, 2, t + h / 2, x + h / 2 * k2)[0]
             k4 = stage(n, 3, t + h, x + h * k3)[0]
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            current[0] = x
             check(t + h, x)
-            if bar is not None and n % 100 == 99:
-                bar.update(100)
-        n = n_steps
+
+    def finish() -> None:
         # final sample: the packets at t_final need the stage-0 history of step n_steps
+        x = current[0]
         _, aux = stage(n_steps, 0, n_steps * h, x)
         times.append(n_steps * h)
         outs.append(sample(aux))
         states.append(x.copy())
-    except KeyboardInterrupt:
-        interrupted = True
-        warnings.warn(f"simulation interrupted at t = {n * h:.4g} s; returning the samples so far",
-                      stacklevel=3)
-    finally:
-        if bar is not None:
-            bar.close()
+
+    position = _Position()
+    n, interrupted = _drive(advance, finish, n_steps, h, progress=progress, chunk=lambda n0: 100, position=position)
     evaluations = 4 * n + (1 if not interrupted else 0)
     return _RK4Run(times, outs, states, interrupted, evaluations)
 

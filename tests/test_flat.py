@@ -1,5 +1,6 @@
-"""The flattened engine against the block-diagram engine (the reference), python-control's own
-simulator, the vectorised law against the blocks, and the flat engine's errors and memory bound."""
+"""The flattened engine (its numpy backend; the C backend is held to it in test_compiled.py) against the
+block-diagram engine (the reference), python-control's own simulator, the vectorised law against the
+blocks, and the flat engine's errors and memory bound."""
 
 import tracemalloc
 
@@ -11,6 +12,7 @@ from afsmc_blocks import graph, paper
 from afsmc_blocks.controllers import AFSMCLaw, ControllerSettings, afsmc_controller
 from afsmc_blocks.errors import SimulationDivergedError, SingularPhiError
 from afsmc_blocks.flat import flat_system, simulate_flat
+from afsmc_blocks.flat_compiled import compiler
 from afsmc_blocks.network import AgentSpec, build_network
 from afsmc_blocks.plants import quadrotor, rip
 from afsmc_blocks.simulate import simulate
@@ -21,7 +23,7 @@ TOL = 1e-9  # both engines do the same arithmetic; what is left is rounding (obs
 
 def assert_engines_agree(net, t_final, **kwargs):
     blocks = simulate(net, t_final, **kwargs)
-    flat = simulate(net, t_final, engine="flat", **kwargs)
+    flat = simulate(net, t_final, engine="flat", backend="numpy", **kwargs)
     assert flat.output_labels == blocks.output_labels and flat.state_labels == blocks.state_labels
     assert flat.step == blocks.step and flat.rhs_evaluations >= 4 * (len(flat.t) - 1) * round(flat.t[1] / flat.step)
     np.testing.assert_array_equal(flat.t, blocks.t)
@@ -124,18 +126,21 @@ def test_flat_system_of_an_exact_network_uses_pade_links_of_the_given_order():
         flat_system(exact, pade_order=0)
 
 
-def test_delay_history_is_bounded_by_the_longest_delay_not_the_horizon():
+@pytest.mark.parametrize("backend", ["numpy", "c"])
+def test_delay_history_is_bounded_by_the_longest_delay_not_the_horizon(backend):
+    if backend == "c" and compiler() is None:
+        pytest.skip("no C compiler")
     net = paper.rip_network()  # chain: agents 1 and 2 send, T = 0.5 s
-    short = simulate_flat(net, 0.1, output_step=0.1)
-    long = simulate_flat(net, 0.6, output_step=0.6)
+    short = simulate_flat(net, 0.1, output_step=0.1, backend=backend)
+    long = simulate_flat(net, 0.6, output_step=0.6, backend=backend)
     expected = (round(0.5 / short.step) + 1) * 4 * 2 * 5 * 8
     assert short.history_bytes == long.history_bytes == expected
-    half = simulate_flat(paper.rip_network(delay=0.25), 0.1, output_step=0.1)
+    half = simulate_flat(paper.rip_network(delay=0.25), 0.1, output_step=0.1, backend=backend)
     assert half.history_bytes == (round(0.25 / half.step) + 1) * 4 * 2 * 5 * 8
 
     def peak(t_final):
         tracemalloc.start()
-        simulate_flat(net, t_final, output_step=t_final)
+        simulate_flat(net, t_final, output_step=t_final, backend=backend)
         peak_bytes = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
         return peak_bytes
@@ -164,7 +169,7 @@ def test_printed_sign_diverges_at_the_same_time_and_agent_in_both_engines():
     errors = []
     for engine in ("blocks", "flat"):
         with pytest.raises(SimulationDivergedError, match="diverged at t = ") as info:
-            simulate(net, 25.0, engine=engine)
+            simulate(net, 25.0, engine=engine, backend="auto" if engine == "blocks" else "numpy")
         errors.append(info.value)
     assert errors[0].time == errors[1].time and errors[0].agent == errors[1].agent
     assert str(errors[0]) == str(errors[1])
@@ -179,7 +184,7 @@ def test_a_plant_leaving_its_domain_is_reported_like_the_block_engine():
     errors = []
     for engine in ("blocks", "flat"):
         with pytest.raises(SimulationDivergedError, match=r"\|theta\| = .* reached 1.571") as info:
-            simulate(net, 0.2, x0=x0, engine=engine)
+            simulate(net, 0.2, x0=x0, engine=engine, backend="auto" if engine == "blocks" else "numpy")
         errors.append(info.value)
     assert errors[0].agent == errors[1].agent == 3
     assert errors[0].time == errors[1].time and 0 < errors[0].time < 0.01

@@ -1,0 +1,580 @@
+"""The compiled backend of the flat engine: the whole exact-delay RK4 run in C.
+
+:func:`afsmc_blocks.flat.simulate_flat` with ``backend="c"`` (the default ``"auto"`` picks it when
+gcc is available) runs the same network, with the same semantics, as its numpy backend, but
+the loop over steps, stages, agents and links is C compiled from generated code.
+
+**What is generated.** One *kind* per (plant, structure of the controller settings, leader or
+follower) that occurs in the network. Its functions evaluate one agent: ``own`` (the cascaded
+state, the measured signals and the model terms ``f1``, ``Jf``, ``Phi`` or ``G4``/``H4`` from the
+plant's symbolic definition), ``slide`` (``e``, ``s``), ``control`` (``u``, the adaptive
+derivatives, ``det Phi``), ``dyn`` (the plant's ``z_dot``) and ``domain``. The law is
+:func:`afsmc_blocks.symbolic.symbolic_law` with the gains, the reference and the graph weights
+kept as symbols (``free=``), so they are per-agent run-time parameters; it is written for a
+plant whose ``f1``, ``Jf``, ``Phi``, ``G4`` and ``H4`` are placeholder symbols, so the law does not
+repeat the model terms that ``own`` computed. The structure of the law (which neighbours
+exist) is set the same way for every follower: one virtual neighbour of weight ``d_i`` (the
+in-degree) that delivers the weighted mean ``R_i / d_i`` of what the agent receives, where
+``R_i = sum_j a_ij P_j``. That is the same law (``sum_j a_ij (P_j - own) = d_i (R_i / d_i - own)``
+and ``sum_j a_ij s_j = R_i^s``), and the sums over neighbours are a C loop over the incoming
+links of each agent (CSR, link order). The generated source depends on the plants and the
+settings structure only, never on N, the graph, the gains or the delays; so its compile
+time does not grow with N, and a compiled kernel serves every network of the same kinds.
+
+**What is in the C loop** (the fixed file ``flat_engine.c``): RK4 on the step of the numpy
+engine; the exact-delay ring of ``m_max + 1`` steps with the four stage packets of every sender
+over a delayed link (a link of ``T = m h`` delivers the stage-``j`` packet of step ``n - m``, and
+``P(0)`` before ``t = 0``); ``T = 0`` links delivering the current packet, with the packets
+exchanged in two phases (x-parts, then ``s``), which closes no algebraic loop even on cycles;
+the samples every ``stride`` steps; and the checks, in the order the numpy engine makes them,
+so that :class:`~afsmc_blocks.errors.SimulationDivergedError` and
+:class:`~afsmc_blocks.errors.SingularPhiError` name the same time and agent.
+
+**Compilation.** ``gcc -O2 -ffp-contract=off`` (no fused multiply-adds, to stay close to numpy's
+rounding) into a cache folder (``$AFSMC_CACHE_DIR``, else ``~/.cache/afsmc_blocks``), keyed by a
+hash of the source and the command; a cached library is loaded without running gcc. The run
+is called through :mod:`ctypes` in chunks of about 0.1 s, so the progress bar moves and Ctrl-C
+stops the run between chunks with the finished samples kept.
+
+Not supported (``backend="auto"`` then uses numpy, ``backend="c"`` raises
+:class:`~afsmc_blocks.errors.CompiledBackendError`): networks built with Padé links, and
+machines without a C compiler.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from .codegen_c import CPrinter, emit_stages, unmapped_symbols
+from .controllers import AFSMCLaw, ControllerSettings, non_finite_signals, singular_phi
+from .errors import CompiledBackendError
+from .plants.base import Plant
+from .symbolic import FREE_GROUPS, GAIN_NAMES, symbolic_law
+
+__all__ = ["CompiledKernel", "compile_kernel", "kernel_source", "cache_dir", "compiler", "unsupported_reason",
+           "COMPILE_FLAGS"]
+
+#: gcc flags of the kernel: optimised, and no contraction of ``a * b + c`` into one rounding.
+COMPILE_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared")
+_TEMPLATE = Path(__file__).with_name("flat_engine.c")
+_LONG = np.dtype(f"i{ctypes.sizeof(ctypes.c_long)}")
+#: Target wall time of one C call: long enough to make the Python around it negligible, short
+#: enough for a live progress bar and a prompt Ctrl-C.
+_CHUNK_SECONDS = 0.1
+
+
+def compiler() -> str | None:
+    """The C compiler the backend would use (``$CC``, else ``gcc``), or None when it is not installed."""
+    cc = os.environ.get("CC", "gcc")
+    return cc if shutil.which(cc) else None
+
+
+def cache_dir() -> Path:
+    """Where compiled kernels are kept: ``$AFSMC_CACHE_DIR``, else ``$XDG_CACHE_HOME/afsmc_blocks``
+    (default ``~/.cache/afsmc_blocks``)."""
+    env = os.environ.get("AFSMC_CACHE_DIR")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "afsmc_blocks"
+
+
+def unsupported_reason(*, pade: bool) -> str | None:
+    """Why the C backend cannot run a network (``None`` when it can).
+
+    Parameters
+    ----------
+    pade : bool
+        The network has Padé links (``delay_model="pade"``).
+    """
+    if pade:
+        return ("the network has Padé links (delay_model='pade'); their states are integrated by the numpy "
+                "backend only")
+    if compiler() is None:
+        return f"no C compiler: '{os.environ.get('CC', 'gcc')}' is not installed (apt-get install gcc, or set CC)"
+    return None
+
+
+# --------------------------------------------------------------------------- generation
+def _settings_structure(settings: ControllerSettings) -> tuple:
+    """What of the settings is compiled in: everything but the gains, ``eta`` and the singularity tolerance
+    (run-time values)."""
+    runtime = {*GAIN_NAMES, "eta", "phi_singular_tol"}
+    values = []
+    for f in fields(settings):
+        if f.name in runtime:
+            continue
+        value = getattr(settings, f.name)
+        if f.name == "basis":
+            value = (tuple(float(c) for c in value.centres), float(value.sigma))
+        values.append((f.name, value))
+    return tuple(values)
+
+
+def _square(name: str, n: int) -> sp.Matrix:
+    return sp.Matrix(n, n, [sp.Symbol(f"__{name}_{r}{c}") for r in range(n) for c in range(n)])
+
+
+@dataclass(frozen=True)
+class _Terms:
+    """Placeholder symbols of a plant's model terms, and their positions in the ``terms`` array."""
+
+    f1: list
+    jf: list
+    phi: sp.Matrix
+    g4: sp.Matrix
+    h4: sp.Matrix
+
+    @classmethod
+    def of(cls, n: int) -> _Terms:
+        return cls([sp.Symbol(f"__f1_{k}") for k in range(n)], [sp.Symbol(f"__Jf_{k}") for k in range(n)],
+                   _square("Phi", n), _square("G4", n), _square("H4", n))
+
+    def positions(self) -> dict:
+        order = [*self.f1, *self.jf, *self.phi, *self.g4, *self.h4]  # the layout of Plant.controller_terms
+        return {sym: k for k, sym in enumerate(order)}
+
+
+def _placeholder_plant(plant: Plant, terms: _Terms) -> Plant:
+    """The plant with its ``f1``, ``Jf``, ``Phi``, ``G4``, ``H4`` replaced by placeholder symbols: what
+    :func:`symbolic_law` needs to state the law in terms of values computed once per agent."""
+    definition = replace(plant.definition, f1=sp.Matrix(terms.f1))
+    return replace(plant, definition=definition, Jf=sp.Matrix(terms.jf), Phi=terms.phi, G4=terms.g4, H4=terms.h4)
+
+
+def _function(signature: str, stages, outputs: list[tuple[str, sp.Symbol]], names: dict, what: str) -> str:
+    """A C function computing ``stages`` (CSE per stage) and storing ``outputs`` (C target, symbol)."""
+    missing = unmapped_symbols([rhs for stage in stages for _, rhs in stage], {**names, **{
+        lhs: "" for stage in stages for lhs, _ in stage}})
+    if missing:
+        raise CompiledBackendError(f"{what} uses symbols the compiled backend has no value for: {', '.join(missing)}")
+    printer = CPrinter(dict(names))
+    lines = [f"static void {signature} {{", *emit_stages(stages, printer)]
+    lines += [f"    {target} = {printer.names[sym]};" for target, sym in outputs]
+    return "\n".join(lines + ["}", ""])
+
+
+def _kind_functions(plant: Plant, settings: ControllerSettings, leader: bool) -> str:
+    """The C functions of one kind, named with the suffix ``@K@`` (replaced by the kind's index)."""
+    d, n = plant.definition, plant.n
+    nmf = settings.basis.size
+    p = [sp.Symbol(k) for k in plant.parameter_names]
+    p_hat = [sp.Symbol(f"{k}_hat") for k in plant.parameter_names]
+    terms = _Terms.of(n)
+    where = terms.positions()
+    what = f"plant '{plant.name}'"
+
+    # own: x = T(z) and w(z) with the assumed parameters, then the model terms the settings need
+    used = [*terms.f1, *terms.jf]
+    exprs = [*d.f1, *plant.Jf]
+    if settings.phi_mode == "model":
+        used, exprs = used + list(terms.phi), exprs + list(plant.Phi)
+    elif settings.phi_mode == "exact":
+        used, exprs = used + list(terms.g4) + list(terms.h4), exprs + list(plant.G4) + list(plant.H4)
+    names = {**{z: f"z[{k}]" for k, z in enumerate(d.z)}, **{s: f"pm[{k}]" for k, s in enumerate(p)},
+             **{s: f"pm[{k}]" for k, s in enumerate(p_hat)}}
+    own = _function("own_@K@(const double *z, const double *pm, double *x, double *w, double *terms)",
+                    [list(zip(d.x, d.x_of_z)) + list(zip(d.w, d.w_of_z)), list(zip(used, exprs))],
+                    [(f"x[{k}]", s) for k, s in enumerate(d.x)] + [(f"w[{k}]", s) for k, s in enumerate(d.w)]
+                    + [(f"terms[{where[s]}]", s) for s in used], names, what)
+
+    # the law, with one virtual neighbour of weight d delivering R / d (see the module docstring)
+    law = symbolic_law(_placeholder_plant(plant, terms), neighbours={} if leader else {1: 1.0},
+                       pinning=1.0 if leader else 0.0, reference=[0.0] * n, settings=settings, safe=True,
+                       free=FREE_GROUPS)
+    # (mapped when printing: substituting into the expressions would rebuild, and re-simplify, every Max)
+    constants = {**{sp.Symbol(f"gain_{g}"): k for k, g in enumerate(GAIN_NAMES)},
+                 **{sp.Symbol(f"ref_{k}"): len(GAIN_NAMES) + k for k in range(n)},
+                 sp.Symbol("b_pin"): len(GAIN_NAMES) + n, sp.Symbol("a_1"): len(GAIN_NAMES) + n + 1}
+    degree = f"g[{len(GAIN_NAMES) + n + 1}]"
+    received = [f"(R[{k}] / {degree})" for k in range(4 * n)] + [f"(Rs[{k}] / {degree})" for k in range(n)]
+    names = {**{x: f"x[{k}]" for k, x in enumerate(d.x)}, **{s: f"terms[{k}]" for s, k in where.items()},
+             **{s: f"th[{k}]" for k, s in enumerate(law.states)}, **{s: f"g[{k}]" for s, k in constants.items()},
+             **({} if leader else dict(zip(law.packets[1], received)))}
+
+    def out(name: str, exprs: list) -> list[tuple[sp.Symbol, sp.Expr]]:
+        return [(sp.Symbol(f"__{name}_{k}"), sp.sympify(e)) for k, e in enumerate(exprs)]
+
+    sliding = out("s", law.packet[4 * n:]) + out("e", law.e)
+    slide = _function("slide_@K@(const double *x, const double *terms, const double *R, const double *g, double *s, "
+                      "double *e)", [sliding],
+                      [(f"s[{k}]", lhs) for k, (lhs, _) in enumerate(sliding[:n])]
+                      + [(f"e[{k}]", lhs) for k, (lhs, _) in enumerate(sliding[n:])], names, what)
+    u, dth = out("u", law.u), out("dth", [*law.dtheta, *law.dxi])
+    check = out("ds", [law.phi.det(), sp.Max(*[sp.Abs(e) for e in law.phi])])
+    control = _function("control_@K@(const double *x, const double *terms, const double *R, const double *Rs, "
+                        "const double *th, const double *g, double *u, double *dth, double *ds)", [u + dth + check],
+                        [(f"u[{k}]", lhs) for k, (lhs, _) in enumerate(u)]
+                        + [(f"dth[{k}]", lhs) for k, (lhs, _) in enumerate(dth)]
+                        + [(f"ds[{k}]", lhs) for k, (lhs, _) in enumerate(check)], names, what)
+
+    # the physics: true parameters p, the inner loops' assumed ones p_hat
+    names = {**{z: f"z[{k}]" for k, z in enumerate(d.z)}, **{v: f"u[{k}]" for k, v in enumerate(d.u)},
+             **{s: f"pt[{k}]" for k, s in enumerate(p)}, **{s: f"pm[{k}]" for k, s in enumerate(p_hat)}}
+    physics = out("zdot", list(d.z_dot))
+    dyn = _function("dyn_@K@(const double *z, const double *u, const double *pt, const double *pm, double *zdot)",
+                    [physics], [(f"zdot[{k}]", lhs) for k, (lhs, _) in enumerate(physics)], names, what)
+    bounds = [f"    if (!(fabs(z[{plant.state_names.index(b.state)}]) < {float(b.limit)!r})) return 1;"
+              for b in d.domain]
+    domain = "\n".join(["static int domain_@K@(const double *z) {", *bounds, "    (void)z;", "    return 0;", "}", ""])
+    role = "leader" if leader else "follower"
+    header = (f"/* kind @K@: {plant.name}, {settings.variant}, phi_mode {settings.phi_mode}, adaptive sign "
+              f"{settings.adaptive_sign}, {nmf} MFs, {role} */\n")
+    sizes = f"{len(d.w)}, {2 * n * nmf}, {len(p)}"
+    return header + own + slide + control + dyn + domain + f"/* table: @K@ {sizes} */\n"
+
+
+_GENERATED: dict = {}
+
+
+def _kind_code(plant: Plant, settings: ControllerSettings, leader: bool) -> str:
+    """:func:`_kind_functions`, remembered per plant object and settings structure (generation takes seconds)."""
+    key = (id(plant), _settings_structure(settings), leader)
+    if key not in _GENERATED:
+        _GENERATED[key] = (plant, _kind_functions(plant, settings, leader))
+    return _GENERATED[key][1]
+
+
+@dataclass(frozen=True)
+class _KindSpec:
+    """One kind of agent of a network: what selects its generated functions."""
+
+    plant: Plant
+    settings: ControllerSettings
+    leader: bool
+
+    @property
+    def key(self) -> tuple:
+        return (id(self.plant), _settings_structure(self.settings), self.leader)
+
+    @property
+    def label(self) -> str:
+        return f"{self.plant.name}|{_settings_structure(self.settings)!r}|{self.leader}"
+
+
+def kernel_source(kinds) -> str:
+    """The C source of a kernel: the generated functions of ``kinds``, their table and the engine.
+
+    Parameters
+    ----------
+    kinds : sequence of _KindSpec
+        In the order of their indices in the table.
+
+    Returns
+    -------
+    str
+    """
+    parts, table = [], []
+    for k, kind in enumerate(kinds):
+        code = _kind_code(kind.plant, kind.settings, kind.leader).replace("@K@", str(k))
+        body, _, sizes = code.rpartition(f"/* table: {k} ")
+        parts.append(body)
+        table.append(f"    {{own_{k}, slide_{k}, control_{k}, dyn_{k}, domain_{k}, {sizes.split(' */')[0]}}},")
+    generated = "\n".join(["/* generated by afsmc_blocks.flat_compiled from the symbolic definitions; do not edit */",
+                           *parts, "static const Kind KINDS[] = {", *table, "};"])
+    template = _TEMPLATE.read_text()
+    if "\nAFSMC_KINDS\n" not in template:
+        raise CompiledBackendError(f"{_TEMPLATE} lacks the AFSMC_KINDS line where the generated code goes")
+    return template.replace("\nAFSMC_KINDS\n", "\n" + generated + "\n")
+
+
+# --------------------------------------------------------------------------- compilation
+@dataclass
+class CompiledKernel:
+    """A compiled kernel, loaded.
+
+    Attributes
+    ----------
+    path : Path
+        The shared library in the cache folder.
+    digest : str
+        Hash of the source and the compile command (the cache key).
+    cached : bool
+        True when the library was found in the cache (gcc did not run).
+    generate_seconds, compile_seconds : float
+        Wall time of the code generation (sympy; 0 when remembered in this process) and of gcc
+        (0 when cached).
+    library : ctypes.CDLL
+    """
+
+    path: Path
+    digest: str
+    cached: bool
+    generate_seconds: float
+    compile_seconds: float
+    library: ctypes.CDLL
+
+
+_LOADED: dict[str, ctypes.CDLL] = {}
+
+
+def compile_kernel(source: str, *, generate_seconds: float = 0.0) -> CompiledKernel:
+    """Compile (or find in the cache) and load a kernel's C source.
+
+    Parameters
+    ----------
+    source : str
+        From :func:`kernel_source`.
+    generate_seconds : float
+        Time it took to generate (recorded on the result).
+
+    Returns
+    -------
+    CompiledKernel
+
+    Raises
+    ------
+    CompiledBackendError
+        If there is no C compiler or it fails (with its diagnostics).
+    """
+    cc = compiler()
+    if cc is None:
+        raise CompiledBackendError(f"no C compiler: '{os.environ.get('CC', 'gcc')}' is not installed "
+                                   "(apt-get install gcc, or set CC); use backend='numpy'")
+    command = [cc, *COMPILE_FLAGS]
+    digest = hashlib.sha256("\0".join([*command, source]).encode()).hexdigest()[:20]
+    folder = cache_dir()
+    path = folder / f"flat-{digest}.so"
+    cached, seconds = path.is_file(), 0.0
+    if not cached:
+        folder.mkdir(parents=True, exist_ok=True)
+        c_file = folder / f"flat-{digest}.c"
+        c_file.write_text(source)
+        fd, partial = tempfile.mkstemp(suffix=".so.part", dir=folder)
+        os.close(fd)
+        try:
+            start = time.perf_counter()
+            proc = subprocess.run([*command, str(c_file), "-o", partial, "-lm"], capture_output=True, text=True)
+            seconds = time.perf_counter() - start
+            if proc.returncode != 0:
+                raise CompiledBackendError(f"{' '.join(command)} {c_file} failed:\n{proc.stderr[-4000:]}")
+            os.replace(partial, path)  # atomic: concurrent runs never load a half-written library
+        finally:
+            if os.path.exists(partial):
+                os.remove(partial)
+    if digest not in _LOADED:
+        library = ctypes.CDLL(str(path))
+        for name in ("afsmc_flat_start", "afsmc_flat_run"):
+            getattr(library, name).restype = ctypes.c_int
+        _LOADED[digest] = library
+    return CompiledKernel(path=path, digest=digest, cached=cached, generate_seconds=generate_seconds,
+                          compile_seconds=seconds, library=_LOADED[digest])
+
+
+# --------------------------------------------------------------------------- the run
+_P_LONG = ctypes.POINTER(ctypes.c_long)
+_P_DOUBLE = ctypes.POINTER(ctypes.c_double)
+
+
+class _Net(ctypes.Structure):
+    """The ``Net`` structure of ``flat_engine.c``, field by field."""
+
+    _fields_ = [*[(k, ctypes.c_long) for k in ("N", "L", "n", "n_state", "n_senders", "ring_len", "stride", "ws")],
+                ("h", ctypes.c_double),
+                *[(k, _P_LONG) for k in ("kind", "z_off", "c_off", "out_off", "prm_off", "order", "group_ptr")],
+                ("n_groups", ctypes.c_long),
+                *[(k, _P_LONG) for k in ("link_sender", "link_steps", "link_slot")],
+                ("link_weight", _P_DOUBLE),
+                *[(k, _P_LONG) for k in ("in_ptr", "in_link", "slot_row")],
+                ("link_out", ctypes.c_long),
+                *[(k, _P_DOUBLE) for k in ("prm", "ring", "work")],
+                *[(k, ctypes.c_long) for k in ("w_x", "w_w", "w_terms", "w_packet", "w_R", "w_Rs", "w_u", "w_e",
+                                               "w_ds")],
+                *[(k, _P_DOUBLE) for k in ("k1", "k2", "k3", "k4", "xs")]]
+
+
+def _contiguous_start(index: np.ndarray, what: str) -> np.ndarray:
+    """The first entry of each row of ``index``, checking that every row is consecutive."""
+    index = np.asarray(index).reshape(len(index), -1)
+    if index.shape[1] and not np.array_equal(index, index[:, :1] + np.arange(index.shape[1])):
+        raise CompiledBackendError(f"the {what} of an agent are not consecutive; the compiled backend needs "
+                                   "build_network's layout")
+    return index[:, 0] if index.shape[1] else np.zeros(len(index), dtype=int)
+
+
+def _columns(values: np.ndarray, count: int) -> np.ndarray:
+    """A group's parameter vector (P,) or columns (P, count) as one row per agent, shape (count, P)."""
+    values = np.asarray(values, dtype=float)
+    return np.broadcast_to(values[:, None], (len(values), count)).T if values.ndim == 1 else values.T
+
+
+class CompiledRun:
+    """A flattened network bound to a compiled kernel, for one run of step ``h``.
+
+    Parameters
+    ----------
+    model : afsmc_blocks.flat._FlatNetwork
+        The flattened network (exact links).
+    h : float
+        Step.
+    stride : int
+        A sample every ``stride`` steps.
+
+    Attributes
+    ----------
+    kernel : CompiledKernel
+    history_bytes : int
+        Size of the delay ring.
+    """
+
+    def __init__(self, model, h: float, stride: int):
+        self.model, self.h, self.stride = model, float(h), int(stride)
+        N, n, L = model.n_agents, model.n, len(model.links)
+        self.n = n
+        kinds: dict = {}
+        agent_kind = np.zeros(N, dtype=_LONG)
+        z_off, c_off, out_off = (np.zeros(N, dtype=_LONG) for _ in range(3))
+        rows_params: list = [None] * N
+        for g in model.groups:
+            law: AFSMCLaw = g.law
+            settings, size = law.settings, len(g.rows)
+            z_off[g.rows] = _contiguous_start(g.z.index, "plant states")
+            c_off[g.rows] = _contiguous_start(g.c.index, "controller states")
+            out_off[g.rows] = _contiguous_start(g.out_cols, "outputs")
+            pm, pt = _columns(law.p_model, size), _columns(g.p_true, size)
+            gains = [getattr(settings, name) for name in GAIN_NAMES]
+            for k, row in enumerate(g.rows):
+                spec = _KindSpec(law.plant, settings, bool(law.leader[k]))
+                kinds.setdefault(spec.key, spec)
+                agent_kind[row] = list(kinds).index(spec.key)
+                rows_params[row] = np.concatenate([pm[k], pt[k], gains, law.reference,
+                                                   [law.pinning[k], law.in_degree[k], settings.phi_singular_tol]])
+        # a deterministic kind order, so that the same kinds give the same source (and cache entry)
+        specs = list(kinds.values())
+        ranking = sorted(range(len(specs)), key=lambda k: specs[k].label)
+        renumber = np.empty(len(specs), dtype=_LONG)
+        renumber[ranking] = np.arange(len(specs))
+        self.kind = renumber[agent_kind]
+        specs = [specs[k] for k in ranking]
+        start = time.perf_counter()
+        source = kernel_source(specs)
+        self.kernel = compile_kernel(source, generate_seconds=time.perf_counter() - start)
+
+        self.prm_off = np.zeros(N, dtype=_LONG)
+        lengths = np.array([len(r) for r in rows_params])
+        self.prm_off[1:] = np.cumsum(lengths)[:-1]
+        self.prm = np.concatenate(rows_params).astype(float)
+        self.z_off, self.c_off, self.out_off = z_off, c_off, out_off
+        self.order = np.concatenate([g.rows for g in model.groups]).astype(_LONG)
+        self.group_ptr = np.concatenate([[0], np.cumsum([len(g.rows) for g in model.groups])]).astype(_LONG)
+
+        steps = np.rint(model.delay / h).astype(_LONG)
+        delayed = np.flatnonzero(steps > 0)
+        senders = np.unique(model.sender[delayed])
+        self.slot_row = senders.astype(_LONG)
+        self.link_slot = np.full(L, -1, dtype=_LONG)
+        self.link_slot[delayed] = np.searchsorted(senders, model.sender[delayed])
+        self.link_steps, self.link_sender = steps, model.sender.astype(_LONG)
+        self.link_weight = model.weight.astype(float)
+        by_receiver = np.argsort(model.receiver, kind="stable")  # link order within each receiver
+        self.in_link = by_receiver.astype(_LONG)
+        self.in_ptr = np.concatenate([[0], np.cumsum(np.bincount(model.receiver, minlength=N))]).astype(_LONG)
+        self.ring = np.zeros((int(steps.max(initial=0)) + 1, 4, len(senders), 5 * n))
+        self.link_out = int(model.link_cols[0, 0]) if L else len(model.output_labels)
+        if L and not np.array_equal(model.link_cols.ravel(), self.link_out + np.arange(L * 5 * n)):
+            raise CompiledBackendError("the link outputs are not consecutive; the compiled backend needs "
+                                       "build_network's layout")
+
+        m_max = max(len(spec.plant.measured_names) for spec in specs)
+        layout = {"w_x": 4 * n, "w_w": m_max, "w_terms": 2 * n + 3 * n * n, "w_packet": 5 * n, "w_R": 4 * n,
+                  "w_Rs": n, "w_u": n, "w_e": 4 * n, "w_ds": 2}
+        offsets, position = {}, 0
+        for name, size in layout.items():
+            offsets[name], position = position, position + size
+        self.ws = position
+        self.work = np.zeros((N, self.ws))
+        S = len(model.state_labels)
+        self.stages = np.zeros((5, S))
+        self.info = np.zeros(4 + 4 * n)
+        self.progress = np.zeros(2, dtype=_LONG)
+        self.net = _Net(N=N, L=L, n=n, n_state=S, n_senders=len(senders), ring_len=self.ring.shape[0],
+                        stride=self.stride, ws=self.ws, h=self.h, n_groups=len(model.groups), link_out=self.link_out,
+                        **offsets)
+        for name in ("kind", "z_off", "c_off", "out_off", "prm_off", "order", "group_ptr", "link_sender",
+                     "link_steps", "link_slot", "in_ptr", "in_link", "slot_row"):
+            setattr(self.net, name, getattr(self, name).ctypes.data_as(_P_LONG))
+        for name in ("link_weight", "prm", "ring", "work"):
+            setattr(self.net, name, getattr(self, name).ctypes.data_as(_P_DOUBLE))
+        for k, name in enumerate(("k1", "k2", "k3", "k4", "xs")):
+            setattr(self.net, name, self.stages[k].ctypes.data_as(_P_DOUBLE))
+
+    @property
+    def history_bytes(self) -> int:
+        """Memory of the exact-delay ring."""
+        return self.ring.nbytes
+
+    def _raise(self, code: int, X: np.ndarray) -> None:
+        t, row = float(self.info[1]), int(self.info[2])
+        if code == 1:
+            raise non_finite_signals(t, row + 1)
+        if code == 2:
+            raise singular_phi(t, row + 1, float(self.info[3]), self.info[4:].copy())
+        if code == 3:
+            self.model.check(t, X)  # raises the numpy engine's error: the first bad state, the first agent
+        raise CompiledBackendError(f"the compiled kernel stopped with code {code} at t = {t:g} s and no error "
+                                   "could be reproduced; this is a bug, please report it (backend='numpy' works)")
+
+    def start(self, X: np.ndarray) -> None:
+        """The t = 0 packets of ``X`` (every link delivering the current one) as the whole pre-history."""
+        code = self.kernel.library.afsmc_flat_start(ctypes.byref(self.net), X.ctypes.data_as(_P_DOUBLE),
+                                                    self.info.ctypes.data_as(_P_DOUBLE))
+        if code:
+            self._raise(code, X)
+
+    def allocate(self, n_steps: int) -> None:
+        """Buffers for the samples of a run of ``n_steps`` steps."""
+        count = len(range(0, n_steps, self.stride)) + 1
+        self.t_out = np.zeros(count)
+        self.y_out = np.zeros((count, len(self.model.output_labels)))
+        self.x_out = np.zeros((count, len(self.model.state_labels)))
+
+    def advance(self, X: np.ndarray, n0: int, n1: int, final: bool) -> None:
+        """Steps ``n0 .. n1 - 1`` from ``X`` (updated in place), then the final sample if ``final``."""
+        code = self.kernel.library.afsmc_flat_run(
+            ctypes.byref(self.net), X.ctypes.data_as(_P_DOUBLE), ctypes.c_long(n0), ctypes.c_long(n1),
+            ctypes.c_int(int(final)), self.t_out.ctypes.data_as(_P_DOUBLE), self.y_out.ctypes.data_as(_P_DOUBLE),
+            ctypes.c_long(self.y_out.shape[1]), self.x_out.ctypes.data_as(_P_DOUBLE),
+            self.progress.ctypes.data_as(_P_LONG), self.info.ctypes.data_as(_P_DOUBLE))
+        if code:
+            self._raise(code, X)
+
+    @property
+    def step(self) -> int:
+        """The step the kernel has reached."""
+        return int(self.progress[0])
+
+    @property
+    def samples(self) -> int:
+        """Samples written so far."""
+        return int(self.progress[1])
+
+
+def chunk_planner(target: float = _CHUNK_SECONDS):
+    """``chunk(steps_done) -> steps`` aiming at ``target`` seconds per C call (from the last call's speed).
+
+    Parameters
+    ----------
+    target : float
+        Seconds per call.
+    """
+    last = {"steps": 0, "time": None, "size": 8}
+
+    def chunk(done: int) -> int:
+        now = time.perf_counter()
+        if last["time"] is not None and done > last["steps"]:
+            rate = (done - last["steps"]) / max(now - last["time"], 1e-6)
+            last["size"] = int(min(max(rate * target, 1), 64 * last["size"]))
+        last["steps"], last["time"] = done, now
+        return last["size"]
+
+    return chunk

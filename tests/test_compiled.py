@@ -1,0 +1,210 @@
+"""The flat engine's compiled (C) backend against its numpy backend and the block engine; its errors,
+its compile cache, Ctrl-C; and the diagram that the flat engine never builds."""
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_flat import random_tree_network
+from test_more_plants import SCENARIOS
+
+from afsmc_blocks import flat_compiled, graph, paper
+from afsmc_blocks.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from afsmc_blocks.controllers import ControllerSettings
+from afsmc_blocks.errors import CompiledBackendError, SimulationDivergedError, SingularPhiError
+from afsmc_blocks.flat import resolve_backend, simulate_flat
+from afsmc_blocks.network import AgentSpec, build_network
+from afsmc_blocks.plants import get_plant, quadrotor, rip
+from afsmc_blocks.simulate import simulate
+
+pytestmark = pytest.mark.skipif(flat_compiled.compiler() is None, reason="no C compiler")
+
+TOL = 1e-10  # different rounding of the same arithmetic (observed <= 1e-13 over these horizons)
+HORIZON = 0.75  # past one delay (T = 0.5 s): the delayed packets are in play
+DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
+
+
+def assert_backends_agree(net, t_final, *, blocks=False, **kwargs):
+    """C against numpy (and the block engine): same grid, labels, work, ring, and values to TOL."""
+    c = simulate_flat(net, t_final, backend="c", **kwargs)
+    numpy = simulate_flat(net, t_final, backend="numpy", **kwargs)
+    assert (c.backend, numpy.backend) == ("c", "numpy")
+    assert c.history_bytes == numpy.history_bytes and c.rhs_evaluations == numpy.rhs_evaluations
+    references = [numpy] + ([simulate(net, t_final, **kwargs)] if blocks else [])
+    for ref in references:
+        assert c.output_labels == ref.output_labels and c.state_labels == ref.state_labels
+        assert c.step == ref.step
+        np.testing.assert_array_equal(c.t, ref.t)
+        assert np.abs(c.states - ref.states).max() <= TOL
+        assert np.abs(c.outputs - ref.outputs).max() <= TOL
+    assert np.abs(c.states[-1] - c.states[0]).max() > 1e-2  # the network moved: the comparison says something
+    return c, numpy
+
+
+@pytest.mark.parametrize("builder", [paper.rip_network, paper.quadrotor_network], ids=["rip", "quadrotor"])
+def test_c_backend_agrees_with_numpy_and_the_block_engine(builder):
+    assert_backends_agree(builder(), HORIZON, blocks=True, output_step=0.01)
+
+
+@pytest.mark.parametrize("builder,settings", [
+    (paper.rip_network, dict(variant="conventional")),
+    (paper.rip_network, dict(variant="conventional_k")),
+    (paper.quadrotor_network, dict(variant="conventional")),
+    (paper.quadrotor_network, dict(variant="conventional_k")),
+    (paper.quadrotor_network, dict(phi_mode="exact")),
+], ids=["rip-conventional", "rip-conventional_k", "quadrotor-conventional", "quadrotor-conventional_k",
+        "quadrotor-phi-exact"])
+def test_c_backend_agrees_on_the_controller_variants(builder, settings):
+    assert_backends_agree(builder(settings=ControllerSettings(**settings)), HORIZON, output_step=0.01)
+
+
+def test_c_backend_agrees_with_a_robust_model_and_per_agent_settings():
+    """Fig. 7 (assumed inertias) plus one agent with its own gains and phi_mode: two kinds of follower,
+    per-agent gains and parameters."""
+    agents = [AgentSpec(quadrotor(), z0, model_parameters=paper.ROBUST_MODEL,
+                        settings=ControllerSettings(c=4.0, gamma=0.5, phi_mode="exact") if k == 2 else None)
+              for k, z0 in enumerate(paper.QUADROTOR_INITIAL)]
+    net = build_network(graph.chain(3), agents, reference=[1.0, 1.0], delay=0.5)
+    assert_backends_agree(net, HORIZON, output_step=0.01)
+
+
+def test_c_backend_agrees_on_a_30_agent_random_tree_with_per_link_delays():
+    """T in {0, 0.05, 0.1, 0.25} per link (T = 0: feedthrough links), per-agent true masses."""
+    net = random_tree_network(30, seed=5, delays=[0.0, 0.05, 0.1, 0.25])
+    assert 0.0 in net.delays.values()
+    assert_backends_agree(net, 0.35, output_step=0.05)
+
+
+def test_c_backend_agrees_with_zero_delays_on_a_cycle():
+    """T = 0 on a bidirectional chain: the packets are exchanged in two phases, no fixed point needed."""
+    agents = [AgentSpec(rip(), z0) for z0 in paper.RIP_INITIAL]
+    net = build_network(graph.bidirectional_chain(3), agents, reference=[0.0], delay=0.0)
+    assert_backends_agree(net, 0.5, output_step=0.01)
+
+
+@pytest.mark.parametrize("name", sorted(SCENARIOS))
+def test_c_backend_agrees_on_the_new_plants(name):
+    initial, settings, _ = SCENARIOS[name]
+    plant = get_plant(name)
+    net = build_network(graph.chain(3), [AgentSpec(plant, z0) for z0 in initial], reference=[0.0], delay=0.5,
+                        settings=ControllerSettings(**settings))
+    assert_backends_agree(net, HORIZON, output_step=0.01)
+
+
+def _both_raise(net, t_final, error, match, **kwargs):
+    raised = []
+    for backend in ("numpy", "c"):
+        with pytest.raises(error, match=match) as info:
+            simulate_flat(net, t_final, backend=backend, **kwargs)
+        raised.append(info.value)
+    assert type(raised[0]) is type(raised[1])
+    assert (raised[0].time, raised[0].agent, str(raised[0])) == (raised[1].time, raised[1].agent, str(raised[1]))
+    return raised[1]
+
+
+def test_divergence_is_reported_with_the_same_time_and_agent():
+    """The printed sign of eq. 23/24 blows up within a step: the controller sees non-finite signals."""
+    net = paper.rip_network(settings=ControllerSettings(adaptive_sign="paper"))
+    error = _both_raise(net, 25.0, SimulationDivergedError, "non-finite signals reached the controller")
+    assert 0 < error.time < 25.0
+
+
+def test_domain_violation_is_reported_with_the_same_time_and_agent():
+    net = paper.quadrotor_network()
+    x0 = net.initial_state()
+    labels = simulate_flat(net, 1e-3, backend="numpy").state_labels
+    x0[labels.index("plant3_theta")] = 1.5
+    x0[labels.index("plant3_thetadot")] = 30.0
+    error = _both_raise(net, 0.2, SimulationDivergedError, r"\|theta\| = .* reached 1.571", x0=x0)
+    assert error.agent == 3 and 0 < error.time < 0.01
+
+
+def test_singular_phi_is_reported_with_the_same_time_agent_and_message():
+    """Agent 2 at the altitude where the autopilot's thrust is exactly zero: Phi = 0 at t = 0."""
+    net = paper.quadrotor_network()
+    x0 = net.initial_state()
+    labels = simulate_flat(net, 1e-3, backend="numpy").state_labels
+    x0[labels.index("plant2_z")] = 9.81 / 4  # kz_p (z_ref - z) = -g exactly
+    error = _both_raise(net, 0.2, SingularPhiError, r"agent 2: Phi is singular \(det = 0\)", x0=x0)
+    assert error.time == 0.0
+
+
+def test_unsupported_networks_and_missing_compiler(monkeypatch):
+    pade = paper.rip_network(delay_model="pade", pade_order=2)
+    with pytest.raises(CompiledBackendError, match="backend='c' cannot run this network: the network has Padé links"):
+        simulate_flat(pade, 0.1, backend="c")
+    assert simulate_flat(pade, 0.01, backend="auto").backend == "numpy"
+    assert simulate(pade, 0.01, engine="flat").backend == "numpy"
+    with pytest.raises(ValueError, match="unknown flat-engine backend 'gpu'; choose one of: auto, numpy, c"):
+        simulate_flat(paper.rip_network(), 0.1, backend="gpu")
+    with pytest.raises(ValueError, match="the block engine has no backends"):
+        simulate(paper.rip_network(), 0.1, backend="c")
+    monkeypatch.setenv("CC", "no-such-compiler")
+    net = paper.rip_network()
+    with pytest.raises(CompiledBackendError, match="no C compiler: 'no-such-compiler' is not installed"):
+        simulate_flat(net, 0.1, backend="c")
+    assert resolve_backend(net) == "numpy" and simulate_flat(net, 0.01).backend == "numpy"
+
+
+def test_kernels_are_cached_and_do_not_depend_on_the_network_size(tmp_path, monkeypatch):
+    monkeypatch.setenv("AFSMC_CACHE_DIR", str(tmp_path))
+    small = paper.rip_network()
+    first = simulate_flat(small, 0.05, backend="c")
+    libraries = sorted(tmp_path.glob("*.so"))
+    assert len(libraries) == 1 and libraries[0].with_suffix(".c").is_file()
+
+    def no_compiler(*args, **kwargs):
+        raise AssertionError(f"gcc ran again: {args}")
+
+    monkeypatch.setattr(subprocess, "run", no_compiler)
+    again = simulate_flat(small, 0.05, backend="c")
+    np.testing.assert_array_equal(again.states, first.states)
+    # more agents, other gains, delays and graph: the same kinds, so the same kernel
+    agents = [AgentSpec(rip(), {"q1": 0.02 * k}) for k in range(12)]
+    larger = build_network(graph.random_spanning_tree(12, seed=3), agents, reference=[0.0], delay=0.3,
+                           settings=ControllerSettings(c1=4.0, c=2.0, gamma=0.5))
+    assert simulate_flat(larger, 0.05, backend="c").backend == "c"
+    assert sorted(tmp_path.glob("*.so")) == libraries
+
+
+def test_ctrl_c_keeps_the_finished_chunks(monkeypatch):
+    net = paper.rip_network()
+    full = simulate_flat(net, 0.5, output_step=0.01, backend="c")
+    real, calls = flat_compiled.CompiledRun.advance, []
+
+    def advance(self, X, n0, n1, final):
+        calls.append((n0, n1))
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(self, X, n0, n1, final)
+
+    monkeypatch.setattr(flat_compiled.CompiledRun, "advance", advance)
+    with pytest.warns(UserWarning, match="simulation interrupted at t = "):
+        part = simulate_flat(net, 0.5, output_step=0.01, backend="c")
+    done = calls[1][1]  # two chunks finished
+    assert part.interrupted and part.rhs_evaluations == 4 * done + 1
+    assert len(part.t) == len(range(0, done, 10)) and 0 < part.t[-1] < 0.5
+    np.testing.assert_array_equal(part.states, full.states[:len(part.t)])
+
+
+def test_the_flat_engine_never_builds_the_diagram():
+    net = paper.quadrotor_network()
+    x0 = net.initial_state()
+    for backend in ("c", "numpy"):
+        result = simulate_flat(net, 0.01, backend=backend, x0=x0)
+    assert not net.has_system  # nor did initial_state()
+    assert net.system.state_labels == result.state_labels and net.system.output_labels == result.output_labels
+    assert net.has_system and net.system is net.system
+    np.testing.assert_array_equal(x0, net.initial_state())
+
+
+def test_cli_runs_the_flat_engine_with_a_chosen_backend(tmp_path):
+    scenario = str(DIAGRAMS / "rip_paper.toml")
+    out = tmp_path / "run"
+    short = ["--set", "simulation.horizon=0.2"]
+    assert main(["run", scenario, "--out", str(out), "--engine", "flat", "--backend", "c", *short]) == EXIT_OK
+    doc = json.loads((out / "metrics.json").read_text())
+    assert (doc["engine"], doc["backend"]) == ("flat", "c")
+    assert main(["run", scenario, "--out", str(out), "--engine", "blocks", "--backend", "c", *short]) == EXIT_BAD_INPUT
