@@ -30,8 +30,8 @@ the samples every ``stride`` steps; and the checks, in the order the numpy engin
 so that :class:`~afsmc_blocks.errors.SimulationDivergedError` and
 :class:`~afsmc_blocks.errors.SingularPhiError` name the same time and agent.
 
-**Compilation.** ``gcc -O2 -ffp-contract=off`` (no fused multiply-adds, to stay close to numpy's
-rounding) into a cache folder (``$AFSMC_CACHE_DIR``, else ``~/.cache/afsmc_blocks``), keyed by a
+**Compilation.** ``gcc -O2 -ffp-contract=off -fno-math-errno`` (no fused multiply-adds, to stay
+close to numpy's rounding) into a cache folder (``$AFSMC_CACHE_DIR``, else ``~/.cache/afsmc_blocks``), keyed by a
 hash of the source and the command; a cached library is loaded without running gcc. The run
 is called through :mod:`ctypes` in chunks of about 0.1 s, so the progress bar moves and Ctrl-C
 stops the run between chunks with the finished samples kept.
@@ -65,8 +65,9 @@ from .symbolic import FREE_GROUPS, GAIN_NAMES, symbolic_law
 __all__ = ["CompiledKernel", "compile_kernel", "kernel_source", "cache_dir", "compiler", "unsupported_reason",
            "COMPILE_FLAGS"]
 
-#: gcc flags of the kernel: optimised, and no contraction of ``a * b + c`` into one rounding.
-COMPILE_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared")
+#: gcc flags of the kernel: optimised, no contraction of ``a * b + c`` into one rounding (to stay close to
+#: numpy), and libm calls that need not set ``errno`` (the results are the same IEEE values).
+COMPILE_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared")
 _TEMPLATE = Path(__file__).with_name("flat_engine.c")
 _LONG = np.dtype(f"i{ctypes.sizeof(ctypes.c_long)}")
 #: Target wall time of one C call: long enough to make the Python around it negligible, short

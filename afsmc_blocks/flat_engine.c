@@ -139,7 +139,9 @@ static int evaluate(Net *net, long step, int stage, double t, const double *X, d
             double *ds = a + net->w_ds;
             K->control(a + net->w_x, a + net->w_terms, a + net->w_R, a + net->w_Rs, X + net->c_off[i], g,
                        a + net->w_u, xdot + net->c_off[i], ds);
-            if (!isfinite(ds[0]) || fabs(ds[0]) <= tol * pow(ds[1], (double)n)) {
+            double scale = 1.0;  /* max |Phi_ij| ** n */
+            for (long k = 0; k < n; k++) scale *= ds[1];
+            if (!isfinite(ds[0]) || fabs(ds[0]) <= tol * scale) {
                 info[3] = ds[0];
                 for (long k = 0; k < 4 * n; k++) info[4 + k] = a[net->w_x + k];
                 return fail(info, SINGULAR_PHI, t, i);
