@@ -153,19 +153,46 @@ def _placeholder_plant(plant: Plant, terms: _Terms) -> Plant:
     return replace(plant, definition=definition, Jf=sp.Matrix(terms.jf), Phi=terms.phi, G4=terms.g4, H4=terms.h4)
 
 
+class _KernelPrinter(CPrinter):
+    """The kernel's printer: ``Max`` and ``Min`` as the inline ``afsmc_max``/``afsmc_min`` of
+    ``flat_engine.c`` (fmax and fmin without a library call)."""
+
+    def _nested(self, name: str, args) -> str:
+        if len(args) == 1:
+            return self._print(args[0])
+        return f"{name}({self._print(args[0])}, {self._nested(name, args[1:])})"
+
+    def _print_Max(self, expr):
+        return self._nested("afsmc_max", expr.args)
+
+    def _print_Min(self, expr):
+        return self._nested("afsmc_min", expr.args)
+
+
 def _function(signature: str, stages, outputs: list[tuple[str, sp.Symbol]], names: dict, what: str) -> str:
     """A C function computing ``stages`` (CSE per stage) and storing ``outputs`` (C target, symbol)."""
     missing = unmapped_symbols([rhs for stage in stages for _, rhs in stage], {**names, **{
         lhs: "" for stage in stages for lhs, _ in stage}})
     if missing:
         raise CompiledBackendError(f"{what} uses symbols the compiled backend has no value for: {', '.join(missing)}")
-    printer = CPrinter(dict(names))
+    printer = _KernelPrinter(dict(names))
     lines = [f"static void {signature} {{", *emit_stages(stages, printer)]
     lines += [f"    {target} = {printer.names[sym]};" for target, sym in outputs]
     return "\n".join(lines + ["}", ""])
 
 
-def _kind_functions(plant: Plant, settings: ControllerSettings, leader: bool) -> str:
+@dataclass(frozen=True)
+class _KindCode:
+    """The generated functions of one kind (names with the suffix ``@K@``) and its sizes."""
+
+    code: str
+    measured: int
+    controller_states: int
+    parameters: int
+    shared: int
+
+
+def _kind_functions(plant: Plant, settings: ControllerSettings, leader: bool) -> _KindCode:
     """The C functions of one kind, named with the suffix ``@K@`` (replaced by the kind's index)."""
     d, n = plant.definition, plant.n
     nmf = settings.basis.size
@@ -184,10 +211,17 @@ def _kind_functions(plant: Plant, settings: ControllerSettings, leader: bool) ->
         used, exprs = used + list(terms.g4) + list(terms.h4), exprs + list(plant.G4) + list(plant.H4)
     names = {**{z: f"z[{k}]" for k, z in enumerate(d.z)}, **{s: f"pm[{k}]" for k, s in enumerate(p)},
              **{s: f"pm[{k}]" for k, s in enumerate(p_hat)}}
-    own = _function("own_@K@(const double *z, const double *pm, double *x, double *w, double *terms)",
-                    [list(zip(d.x, d.x_of_z)) + list(zip(d.w, d.w_of_z)), list(zip(used, exprs))],
+    # the functions of the state (sin, cos, ...) that z_dot needs and own can compute too: with the true
+    # parameters only in z_dot, those of z and the assumed parameters; computed once, in own
+    allowed = set(d.z) | set(p_hat)
+    shared = sorted({f for e in d.z_dot for f in e.atoms(sp.Function) if f.free_symbols <= allowed}, key=sp.srepr)
+    shared_symbols = [sp.Symbol(f"__sh_{k}") for k in range(len(shared))]
+    own = _function("own_@K@(const double *z, const double *pm, double *x, double *w, double *terms, double *sh)",
+                    [list(zip(d.x, d.x_of_z)) + list(zip(d.w, d.w_of_z)) + list(zip(shared_symbols, shared)),
+                     list(zip(used, exprs))],
                     [(f"x[{k}]", s) for k, s in enumerate(d.x)] + [(f"w[{k}]", s) for k, s in enumerate(d.w)]
-                    + [(f"terms[{where[s]}]", s) for s in used], names, what)
+                    + [(f"terms[{where[s]}]", s) for s in used]
+                    + [(f"sh[{k}]", s) for k, s in enumerate(shared_symbols)], names, what)
 
     # the law, with one virtual neighbour of weight d delivering R / d (see the module docstring)
     law = symbolic_law(_placeholder_plant(plant, terms), neighbours={} if leader else {1: 1.0},
@@ -221,24 +255,26 @@ def _kind_functions(plant: Plant, settings: ControllerSettings, leader: bool) ->
 
     # the physics: true parameters p, the inner loops' assumed ones p_hat
     names = {**{z: f"z[{k}]" for k, z in enumerate(d.z)}, **{v: f"u[{k}]" for k, v in enumerate(d.u)},
-             **{s: f"pt[{k}]" for k, s in enumerate(p)}, **{s: f"pm[{k}]" for k, s in enumerate(p_hat)}}
-    physics = out("zdot", list(d.z_dot))
-    dyn = _function("dyn_@K@(const double *z, const double *u, const double *pt, const double *pm, double *zdot)",
-                    [physics], [(f"zdot[{k}]", lhs) for k, (lhs, _) in enumerate(physics)], names, what)
+             **{s: f"pt[{k}]" for k, s in enumerate(p)}, **{s: f"pm[{k}]" for k, s in enumerate(p_hat)},
+             **{s: f"sh[{k}]" for k, s in enumerate(shared_symbols)}}
+    physics = out("zdot", [e.xreplace(dict(zip(shared, shared_symbols))) for e in d.z_dot])
+    dyn = _function("dyn_@K@(const double *z, const double *u, const double *pt, const double *pm, const double *sh, "
+                    "double *zdot)", [physics], [(f"zdot[{k}]", lhs) for k, (lhs, _) in enumerate(physics)], names,
+                    what)
     bounds = [f"    if (!(fabs(z[{plant.state_names.index(b.state)}]) < {float(b.limit)!r})) return 1;"
               for b in d.domain]
     domain = "\n".join(["static int domain_@K@(const double *z) {", *bounds, "    (void)z;", "    return 0;", "}", ""])
     role = "leader" if leader else "follower"
     header = (f"/* kind @K@: {plant.name}, {settings.variant}, phi_mode {settings.phi_mode}, adaptive sign "
               f"{settings.adaptive_sign}, {nmf} MFs, {role} */\n")
-    sizes = f"{len(d.w)}, {2 * n * nmf}, {len(p)}"
-    return header + own + slide + control + dyn + domain + f"/* table: @K@ {sizes} */\n"
+    return _KindCode(header + own + slide + control + dyn + domain, measured=len(d.w), controller_states=2 * n * nmf,
+                     parameters=len(p), shared=len(shared))
 
 
 _GENERATED: dict = {}
 
 
-def _kind_code(plant: Plant, settings: ControllerSettings, leader: bool) -> str:
+def _kind_code(plant: Plant, settings: ControllerSettings, leader: bool) -> _KindCode:
     """:func:`_kind_functions`, remembered per plant object and settings structure (generation takes seconds)."""
     key = (id(plant), _settings_structure(settings), leader)
     if key not in _GENERATED:
@@ -262,6 +298,10 @@ class _KindSpec:
     def label(self) -> str:
         return f"{self.plant.name}|{_settings_structure(self.settings)!r}|{self.leader}"
 
+    @property
+    def code(self) -> _KindCode:
+        return _kind_code(self.plant, self.settings, self.leader)
+
 
 def kernel_source(kinds) -> str:
     """The C source of a kernel: the generated functions of ``kinds``, their table and the engine.
@@ -277,10 +317,10 @@ def kernel_source(kinds) -> str:
     """
     parts, table = [], []
     for k, kind in enumerate(kinds):
-        code = _kind_code(kind.plant, kind.settings, kind.leader).replace("@K@", str(k))
-        body, _, sizes = code.rpartition(f"/* table: {k} ")
-        parts.append(body)
-        table.append(f"    {{own_{k}, slide_{k}, control_{k}, dyn_{k}, domain_{k}, {sizes.split(' */')[0]}}},")
+        generated = kind.code
+        parts.append(generated.code.replace("@K@", str(k)))
+        table.append(f"    {{own_{k}, slide_{k}, control_{k}, dyn_{k}, domain_{k}, {generated.measured}, "
+                     f"{generated.controller_states}, {generated.parameters}}},")
     generated = "\n".join(["/* generated by afsmc_blocks.flat_compiled from the symbolic definitions; do not edit */",
                            *parts, "static const Kind KINDS[] = {", *table, "};"])
     template = _TEMPLATE.read_text()
@@ -389,8 +429,9 @@ class _Net(ctypes.Structure):
                 *[(k, _P_LONG) for k in ("in_ptr", "in_link", "slot_row")],
                 ("link_out", ctypes.c_long),
                 *[(k, _P_DOUBLE) for k in ("prm", "ring", "work")],
-                *[(k, ctypes.c_long) for k in ("w_x", "w_w", "w_terms", "w_packet", "w_R", "w_Rs", "w_u", "w_e",
-                                               "w_ds")],
+                *[(k, ctypes.c_long) for k in ("w_x", "w_w", "w_terms", "w_sh", "w_packet", "w_R", "w_Rs", "w_u",
+                                               "w_e", "w_ds")],
+                ("dl", ctypes.c_void_p),
                 *[(k, _P_DOUBLE) for k in ("k1", "k2", "k3", "k4", "xs")]]
 
 
@@ -486,9 +527,10 @@ class CompiledRun:
             raise CompiledBackendError("the link outputs are not consecutive; the compiled backend needs "
                                        "build_network's layout")
 
-        m_max = max(len(spec.plant.measured_names) for spec in specs)
-        layout = {"w_x": 4 * n, "w_w": m_max, "w_terms": 2 * n + 3 * n * n, "w_packet": 5 * n, "w_R": 4 * n,
-                  "w_Rs": n, "w_u": n, "w_e": 4 * n, "w_ds": 2}
+        codes = [spec.code for spec in specs]
+        layout = {"w_x": 4 * n, "w_w": max(c.measured for c in codes), "w_terms": 2 * n + 3 * n * n,
+                  "w_sh": max(c.shared for c in codes), "w_packet": 5 * n, "w_R": 4 * n, "w_Rs": n, "w_u": n,
+                  "w_e": 4 * n, "w_ds": 2}
         offsets, position = {}, 0
         for name, size in layout.items():
             offsets[name], position = position, position + size
@@ -498,6 +540,7 @@ class CompiledRun:
         self.stages = np.zeros((5, S))
         self.info = np.zeros(4 + 4 * n)
         self.progress = np.zeros(2, dtype=_LONG)
+        self.delivered = np.zeros(max(L, 1), dtype=np.uintp)  # the kernel's pointers to what each link delivers
         self.net = _Net(N=N, L=L, n=n, n_state=S, n_senders=len(senders), ring_len=self.ring.shape[0],
                         stride=self.stride, ws=self.ws, h=self.h, n_groups=len(model.groups), link_out=self.link_out,
                         **offsets)
@@ -506,6 +549,7 @@ class CompiledRun:
             setattr(self.net, name, getattr(self, name).ctypes.data_as(_P_LONG))
         for name in ("link_weight", "prm", "ring", "work"):
             setattr(self.net, name, getattr(self, name).ctypes.data_as(_P_DOUBLE))
+        self.net.dl = self.delivered.ctypes.data
         for k, name in enumerate(("k1", "k2", "k3", "k4", "xs")):
             setattr(self.net, name, self.stages[k].ctypes.data_as(_P_DOUBLE))
 

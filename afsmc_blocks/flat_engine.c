@@ -8,7 +8,8 @@
  *
  * A kind is one (plant, controller settings structure, leader or follower) combination. Its five
  * functions evaluate one agent: `own` (cascaded state x, measured signals w and the model terms
- * f1, Jf, Phi/G4/H4 from the plant state), `slide` (errors e and sliding variable s from the
+ * f1, Jf, Phi/G4/H4 from the plant state, and the functions of the state that the plant's
+ * derivative needs too, `sh`), `slide` (errors e and sliding variable s from the
  * received x-parts), `control` (u, the adaptive derivatives, det Phi and max |Phi_ij|), `dyn` (the
  * plant's derivative) and `domain` (1 outside the model's domain). Everything specific to an
  * agent (parameters, gains, reference, pinning, in-degree) is a run-time argument, so one kind
@@ -25,12 +26,17 @@
 
 #include <math.h>
 
+/* Max and Min of the generated code: fmax and fmin (the non-NaN argument wins) without a library call */
+static inline double afsmc_max(double a, double b) { return (a > b || b != b) ? a : b; }
+static inline double afsmc_min(double a, double b) { return (a < b || b != b) ? a : b; }
+
 typedef struct {
-    void (*own)(const double *z, const double *pm, double *x, double *w, double *terms);
+    void (*own)(const double *z, const double *pm, double *x, double *w, double *terms, double *sh);
     void (*slide)(const double *x, const double *terms, const double *R, const double *g, double *s, double *e);
     void (*control)(const double *x, const double *terms, const double *R, const double *Rs, const double *th,
                     const double *g, double *u, double *dth, double *ds);
-    void (*dyn)(const double *z, const double *u, const double *pt, const double *pm, double *zdot);
+    void (*dyn)(const double *z, const double *u, const double *pt, const double *pm, const double *sh,
+                double *zdot);
     int (*domain)(const double *z);
     long m, nc, np;  /* measured signals, controller states, plant parameters */
 } Kind;
@@ -52,7 +58,8 @@ typedef struct {
     const double *prm;  /* per agent: p_model, p_true, constants (gains, reference, b, d), phi_singular_tol */
     double *ring;  /* (ring_len, 4, n_senders, 5n) */
     double *work;  /* (N, ws) */
-    long w_x, w_w, w_terms, w_packet, w_R, w_Rs, w_u, w_e, w_ds;
+    long w_x, w_w, w_terms, w_sh, w_packet, w_R, w_Rs, w_u, w_e, w_ds;
+    const double **dl;  /* (L) what each link delivers in the current evaluation */
     double *k1, *k2, *k3, *k4, *xs;  /* (n_state) each */
 } Net;
 
@@ -72,21 +79,27 @@ static int all_finite(const double *v, long count) {
     return 1;
 }
 
-/* what link l delivers: the current packet of its sender (T = 0, or every link at the start), else
- * the ring's packet of m steps earlier at the same stage */
-static const double *delivered(const Net *net, long l, long step, int stage, int current) {
-    long m = net->link_steps[l];
-    if (current || m == 0) return net->work + net->link_sender[l] * net->ws + net->w_packet;
-    long slot = ((step - m) % net->ring_len + net->ring_len) % net->ring_len;
-    return net->ring + ((slot * 4 + stage) * net->n_senders + net->link_slot[l]) * 5 * net->n;
+/* What every link delivers in this evaluation: the current packet of its sender (T = 0, or every
+ * link at the start), else the ring's packet of m steps earlier at the same stage. */
+static void deliver(Net *net, long step, int stage, int current) {
+    const long size = 5 * net->n, now = step % net->ring_len;
+    for (long l = 0; l < net->L; l++) {
+        long m = net->link_steps[l];
+        if (current || m == 0) {
+            net->dl[l] = net->work + net->link_sender[l] * net->ws + net->w_packet;
+        } else {
+            long slot = now - m < 0 ? now - m + net->ring_len : now - m;
+            net->dl[l] = net->ring + ((slot * 4 + stage) * net->n_senders + net->link_slot[l]) * size;
+        }
+    }
 }
 
 /* sum_j a_ij delivered_j[first .. first + count) for receiver row i */
-static void receive(const Net *net, long i, long first, long count, long step, int stage, int current, double *out) {
+static void receive(const Net *net, long i, long first, long count, double *restrict out) {
     for (long k = 0; k < count; k++) out[k] = 0.0;
     for (long q = net->in_ptr[i]; q < net->in_ptr[i + 1]; q++) {
         long l = net->in_link[q];
-        const double *p = delivered(net, l, step, stage, current) + first;
+        const double *restrict p = net->dl[l] + first;
         double a = net->link_weight[l];
         for (long k = 0; k < count; k++) out[k] += a * p[k];
     }
@@ -95,13 +108,14 @@ static void receive(const Net *net, long i, long first, long count, long step, i
 static int evaluate(Net *net, long step, int stage, double t, const double *X, double *xdot, int current,
                     double *info) {
     const long n = net->n;
+    deliver(net, step, stage, current);
     /* own terms: x, w, f1, Jf, Phi; the x-parts of every packet */
     for (long q = 0; q < net->N; q++) {
         long i = net->order[q];
         const Kind *K = &KINDS[net->kind[i]];
         double *a = net->work + i * net->ws;
         const double *pm = net->prm + net->prm_off[i];
-        K->own(X + net->z_off[i], pm, a + net->w_x, a + net->w_w, a + net->w_terms);
+        K->own(X + net->z_off[i], pm, a + net->w_x, a + net->w_w, a + net->w_terms, a + net->w_sh);
         if (!all_finite(a + net->w_x, 4 * n) || !all_finite(a + net->w_w, K->m))
             return fail(info, NONFINITE_SIGNALS, t, i);
         double *packet = a + net->w_packet;
@@ -112,7 +126,7 @@ static int evaluate(Net *net, long step, int stage, double t, const double *X, d
     for (long q = 0; q < net->N; q++) {
         long i = net->order[q];
         double *a = net->work + i * net->ws;
-        receive(net, i, 0, 4 * n, step, stage, current, a + net->w_R);
+        receive(net, i, 0, 4 * n, a + net->w_R);
         if (!all_finite(a + net->w_R, 4 * n)) return fail(info, NONFINITE_SIGNALS, t, i);
         const Kind *K = &KINDS[net->kind[i]];
         const double *g = net->prm + net->prm_off[i] + 2 * K->np;
@@ -121,7 +135,7 @@ static int evaluate(Net *net, long step, int stage, double t, const double *X, d
     /* received s, then the control and the derivatives, group by group */
     for (long q = 0; q < net->N; q++) {
         long i = net->order[q];
-        receive(net, i, 4 * n, n, step, stage, current, net->work + i * net->ws + net->w_Rs);
+        receive(net, i, 4 * n, n, net->work + i * net->ws + net->w_Rs);
     }
     for (long grp = 0; grp < net->n_groups; grp++) {
         for (long q = net->group_ptr[grp]; q < net->group_ptr[grp + 1]; q++) {
@@ -146,7 +160,7 @@ static int evaluate(Net *net, long step, int stage, double t, const double *X, d
                 for (long k = 0; k < 4 * n; k++) info[4 + k] = a[net->w_x + k];
                 return fail(info, SINGULAR_PHI, t, i);
             }
-            K->dyn(X + net->z_off[i], a + net->w_u, pt, pm, xdot + net->z_off[i]);
+            K->dyn(X + net->z_off[i], a + net->w_u, pt, pm, a + net->w_sh, xdot + net->z_off[i]);
         }
     }
     return OK;
@@ -162,7 +176,7 @@ static void record(Net *net, long step, int stage) {
 }
 
 /* the outputs agent<i>_<signal>[k] and link<j>to<i>_<field>[k] of the last evaluation */
-static void sample(const Net *net, long step, double *y) {
+static void sample(const Net *net, double *y) {
     const long n = net->n;
     for (long i = 0; i < net->N; i++) {
         const Kind *K = &KINDS[net->kind[i]];
@@ -176,8 +190,8 @@ static void sample(const Net *net, long step, double *y) {
         for (long k = 0; k < n; k++) out[o++] = a[net->w_packet + 4 * n + k];  /* s */
         for (long k = 0; k < 4 * n; k++) out[o++] = a[net->w_e + k];
     }
-    for (long l = 0; l < net->L; l++) {
-        const double *p = delivered(net, l, step, 0, 0);
+    for (long l = 0; l < net->L; l++) {  /* what the links delivered in the last evaluation (stage 0) */
+        const double *p = net->dl[l];
         for (long k = 0; k < 5 * n; k++) y[net->link_out + l * 5 * n + k] = p[k];
     }
 }
@@ -204,34 +218,35 @@ int afsmc_flat_start(Net *net, const double *X, double *info) {
  * every step n with n % stride == 0, and after the last step when `final` is set; progress[0] is
  * the step reached and progress[1] the number of samples written, kept up to date so that the
  * caller can stop between calls without losing finished work. */
-int afsmc_flat_run(Net *net, double *X, long n0, long n1, int final, double *t_out, double *y_out, long n_out,
+int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, double *t_out, double *y_out, long n_out,
                    double *x_out, long *progress, double *info) {
     const long S = net->n_state;
     const double h = net->h;
+    double *restrict k1 = net->k1, *restrict k2 = net->k2, *restrict k3 = net->k3, *restrict k4 = net->k4;
+    double *restrict xs = net->xs;
     int code;
     for (long step = n0; step < n1; step++) {
         double t = (double)step * h;
         progress[0] = step;
-        if ((code = evaluate(net, step, 0, t, X, net->k1, 0, info)) != OK) return code;
+        if ((code = evaluate(net, step, 0, t, X, k1, 0, info)) != OK) return code;
         record(net, step, 0);
         if (step % net->stride == 0) {
             long r = progress[1];
             t_out[r] = t;
-            sample(net, step, y_out + r * n_out);
+            sample(net, y_out + r * n_out);
             for (long k = 0; k < S; k++) x_out[r * S + k] = X[k];
             progress[1] = r + 1;
         }
-        for (long k = 0; k < S; k++) net->xs[k] = X[k] + h / 2 * net->k1[k];
-        if ((code = evaluate(net, step, 1, t + h / 2, net->xs, net->k2, 0, info)) != OK) return code;
+        for (long k = 0; k < S; k++) xs[k] = X[k] + h / 2 * k1[k];
+        if ((code = evaluate(net, step, 1, t + h / 2, xs, k2, 0, info)) != OK) return code;
         record(net, step, 1);
-        for (long k = 0; k < S; k++) net->xs[k] = X[k] + h / 2 * net->k2[k];
-        if ((code = evaluate(net, step, 2, t + h / 2, net->xs, net->k3, 0, info)) != OK) return code;
+        for (long k = 0; k < S; k++) xs[k] = X[k] + h / 2 * k2[k];
+        if ((code = evaluate(net, step, 2, t + h / 2, xs, k3, 0, info)) != OK) return code;
         record(net, step, 2);
-        for (long k = 0; k < S; k++) net->xs[k] = X[k] + h * net->k3[k];
-        if ((code = evaluate(net, step, 3, t + h, net->xs, net->k4, 0, info)) != OK) return code;
+        for (long k = 0; k < S; k++) xs[k] = X[k] + h * k3[k];
+        if ((code = evaluate(net, step, 3, t + h, xs, k4, 0, info)) != OK) return code;
         record(net, step, 3);
-        for (long k = 0; k < S; k++)
-            X[k] = X[k] + h / 6 * (((net->k1[k] + 2 * net->k2[k]) + 2 * net->k3[k]) + net->k4[k]);
+        for (long k = 0; k < S; k++) X[k] = X[k] + h / 6 * (((k1[k] + 2 * k2[k]) + 2 * k3[k]) + k4[k]);
         if (diverged(net, X)) {
             progress[0] = step + 1;
             return fail(info, BAD_STATE, t + h, -1);
@@ -244,7 +259,7 @@ int afsmc_flat_run(Net *net, double *X, long n0, long n1, int final, double *t_o
         if ((code = evaluate(net, n1, 0, t, X, net->k1, 0, info)) != OK) return code;
         long r = progress[1];
         t_out[r] = t;
-        sample(net, n1, y_out + r * n_out);
+        sample(net, y_out + r * n_out);
         for (long k = 0; k < S; k++) x_out[r * S + k] = X[k];
         progress[1] = r + 1;
     }
