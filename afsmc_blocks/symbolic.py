@@ -49,7 +49,8 @@ def symbolic_basis(s: sp.Expr, settings: ControllerSettings, safe: bool) -> list
         # largest somewhere), which takes seconds per channel; the arguments keep sympy's canonical order
         top = sp.Max(*logits, evaluate=False)
         logits = [lg - top for lg in logits]
-    mu = [sp.exp(lg) for lg in logits]
+    # exp(logit - Max) is not a special value either; evaluating it only queries the assumptions of the Max (slow)
+    mu = [sp.exp(lg, evaluate=not safe) for lg in logits]
     total = sp.Add(*mu)
     return [m / total for m in mu]
 
