@@ -15,7 +15,7 @@ from collections.abc import Sequence
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
-__all__ = ["CPrinter", "emit_stages", "unmapped_symbols"]
+__all__ = ["CPrinter", "emit_stages"]
 
 
 class CPrinter(C99CodePrinter):
@@ -79,15 +79,3 @@ def emit_stages(stages: Sequence[Sequence[tuple[sp.Symbol, sp.Expr]]], printer: 
             lines.append(f"{indent}const {ctype} {cname} = {printer.doprint(expr)};  /* {lhs} */")
             names[lhs] = cname
     return lines
-
-
-def unmapped_symbols(exprs: Sequence[sp.Expr], names: dict) -> list[str]:
-    """Names of the free symbols of ``exprs`` that have no C name in ``names`` (sorted).
-
-    Parameters
-    ----------
-    exprs : sequence of sympy expressions
-    names : dict Symbol -> str
-    """
-    free = set().union(*(sp.sympify(e).free_symbols for e in exprs)) if exprs else set()
-    return sorted(str(s) for s in free if s not in names)

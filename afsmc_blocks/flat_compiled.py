@@ -56,7 +56,7 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from .codegen_c import CPrinter, emit_stages, unmapped_symbols
+from .codegen_c import CPrinter, emit_stages
 from .controllers import AFSMCLaw, ControllerSettings, non_finite_signals, singular_phi
 from .errors import CompiledBackendError
 from .plants.base import Plant
@@ -155,7 +155,17 @@ def _placeholder_plant(plant: Plant, terms: _Terms) -> Plant:
 
 class _KernelPrinter(CPrinter):
     """The kernel's printer: ``Max`` and ``Min`` as the inline ``afsmc_max``/``afsmc_min`` of
-    ``flat_engine.c`` (fmax and fmin without a library call)."""
+    ``flat_engine.c`` (fmax and fmin without a library call); symbols without a C name are collected
+    in :attr:`missing`."""
+
+    def __init__(self, names: dict):
+        super().__init__(names)
+        self.missing: set = set()
+
+    def _print_Symbol(self, expr):
+        if expr not in self.names:
+            self.missing.add(str(expr))
+        return super()._print_Symbol(expr)
 
     def _nested(self, name: str, args) -> str:
         if len(args) == 1:
@@ -171,31 +181,31 @@ class _KernelPrinter(CPrinter):
 
 def _function(signature: str, stages, outputs: list[tuple[str, sp.Symbol]], names: dict, what: str) -> str:
     """A C function computing ``stages`` (CSE per stage) and storing ``outputs`` (C target, symbol)."""
-    missing = unmapped_symbols([rhs for stage in stages for _, rhs in stage], {**names, **{
-        lhs: "" for stage in stages for lhs, _ in stage}})
-    if missing:
-        raise CompiledBackendError(f"{what} uses symbols the compiled backend has no value for: {', '.join(missing)}")
     printer = _KernelPrinter(dict(names))
     lines = [f"static void {signature} {{", *emit_stages(stages, printer)]
+    if printer.missing:
+        raise CompiledBackendError(f"{what} uses symbols the compiled backend has no value for: "
+                                   f"{', '.join(sorted(printer.missing))}")
     lines += [f"    {target} = {printer.names[sym]};" for target, sym in outputs]
     return "\n".join(lines + ["}", ""])
 
 
+def _outputs(name: str, exprs) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """Assignments ``__<name>_<k> = exprs[k]``."""
+    return [(sp.Symbol(f"__{name}_{k}"), sp.sympify(e)) for k, e in enumerate(exprs)]
+
+
 @dataclass(frozen=True)
-class _KindCode:
-    """The generated functions of one kind (names with the suffix ``@K@``) and its sizes."""
+class _PlantCode:
+    """The plant's functions of a kind (``own``, ``dyn``, ``domain``): the same for leaders and followers."""
 
     code: str
-    measured: int
-    controller_states: int
-    parameters: int
     shared: int
 
 
-def _kind_functions(plant: Plant, settings: ControllerSettings, leader: bool) -> _KindCode:
-    """The C functions of one kind, named with the suffix ``@K@`` (replaced by the kind's index)."""
+def _plant_functions(plant: Plant, phi_mode: str) -> _PlantCode:
+    """``own`` (x, w and the model terms ``phi_mode`` needs), ``dyn`` (z_dot) and ``domain`` of a plant."""
     d, n = plant.definition, plant.n
-    nmf = settings.basis.size
     p = [sp.Symbol(k) for k in plant.parameter_names]
     p_hat = [sp.Symbol(f"{k}_hat") for k in plant.parameter_names]
     terms = _Terms.of(n)
@@ -205,9 +215,9 @@ def _kind_functions(plant: Plant, settings: ControllerSettings, leader: bool) ->
     # own: x = T(z) and w(z) with the assumed parameters, then the model terms the settings need
     used = [*terms.f1, *terms.jf]
     exprs = [*d.f1, *plant.Jf]
-    if settings.phi_mode == "model":
+    if phi_mode == "model":
         used, exprs = used + list(terms.phi), exprs + list(plant.Phi)
-    elif settings.phi_mode == "exact":
+    elif phi_mode == "exact":
         used, exprs = used + list(terms.g4) + list(terms.h4), exprs + list(plant.G4) + list(plant.H4)
     names = {**{z: f"z[{k}]" for k, z in enumerate(d.z)}, **{s: f"pm[{k}]" for k, s in enumerate(p)},
              **{s: f"pm[{k}]" for k, s in enumerate(p_hat)}}
@@ -223,7 +233,25 @@ def _kind_functions(plant: Plant, settings: ControllerSettings, leader: bool) ->
                     + [(f"terms[{where[s]}]", s) for s in used]
                     + [(f"sh[{k}]", s) for k, s in enumerate(shared_symbols)], names, what)
 
-    # the law, with one virtual neighbour of weight d delivering R / d (see the module docstring)
+    # the physics: true parameters p, the inner loops' assumed ones p_hat
+    names = {**{z: f"z[{k}]" for k, z in enumerate(d.z)}, **{v: f"u[{k}]" for k, v in enumerate(d.u)},
+             **{s: f"pt[{k}]" for k, s in enumerate(p)}, **{s: f"pm[{k}]" for k, s in enumerate(p_hat)},
+             **{s: f"sh[{k}]" for k, s in enumerate(shared_symbols)}}
+    physics = _outputs("zdot", [e.xreplace(dict(zip(shared, shared_symbols))) for e in d.z_dot])
+    dyn = _function("dyn_@K@(const double *z, const double *u, const double *pt, const double *pm, const double *sh, "
+                    "double *zdot)", [physics], [(f"zdot[{k}]", lhs) for k, (lhs, _) in enumerate(physics)], names,
+                    what)
+    bounds = [f"    if (!(fabs(z[{plant.state_names.index(b.state)}]) < {float(b.limit)!r})) return 1;"
+              for b in d.domain]
+    domain = "\n".join(["static int domain_@K@(const double *z) {", *bounds, "    (void)z;", "    return 0;", "}", ""])
+    return _PlantCode(own + dyn + domain, shared=len(shared))
+
+
+def _law_functions(plant: Plant, settings: ControllerSettings, leader: bool) -> str:
+    """``slide`` and ``control``: :func:`symbolic_law` with free gains, reference and weights, written for
+    placeholder model terms and, for a follower, one virtual neighbour of weight d delivering R / d."""
+    n = plant.n
+    terms = _Terms.of(n)
     law = symbolic_law(_placeholder_plant(plant, terms), neighbours={} if leader else {1: 1.0},
                        pinning=1.0 if leader else 0.0, reference=[0.0] * n, settings=settings, safe=True,
                        free=FREE_GROUPS)
@@ -233,53 +261,60 @@ def _kind_functions(plant: Plant, settings: ControllerSettings, leader: bool) ->
                  sp.Symbol("b_pin"): len(GAIN_NAMES) + n, sp.Symbol("a_1"): len(GAIN_NAMES) + n + 1}
     degree = f"g[{len(GAIN_NAMES) + n + 1}]"
     received = [f"(R[{k}] / {degree})" for k in range(4 * n)] + [f"(Rs[{k}] / {degree})" for k in range(n)]
-    names = {**{x: f"x[{k}]" for k, x in enumerate(d.x)}, **{s: f"terms[{k}]" for s, k in where.items()},
+    names = {**{x: f"x[{k}]" for k, x in enumerate(plant.definition.x)},
+             **{s: f"terms[{k}]" for s, k in terms.positions().items()},
              **{s: f"th[{k}]" for k, s in enumerate(law.states)}, **{s: f"g[{k}]" for s, k in constants.items()},
              **({} if leader else dict(zip(law.packets[1], received)))}
-
-    def out(name: str, exprs: list) -> list[tuple[sp.Symbol, sp.Expr]]:
-        return [(sp.Symbol(f"__{name}_{k}"), sp.sympify(e)) for k, e in enumerate(exprs)]
-
-    sliding = out("s", law.packet[4 * n:]) + out("e", law.e)
+    what = f"the law for plant '{plant.name}'"
+    sliding = _outputs("s", law.packet[4 * n:]) + _outputs("e", law.e)
     slide = _function("slide_@K@(const double *x, const double *terms, const double *R, const double *g, double *s, "
                       "double *e)", [sliding],
                       [(f"s[{k}]", lhs) for k, (lhs, _) in enumerate(sliding[:n])]
                       + [(f"e[{k}]", lhs) for k, (lhs, _) in enumerate(sliding[n:])], names, what)
-    u, dth = out("u", law.u), out("dth", [*law.dtheta, *law.dxi])
-    check = out("ds", [law.phi.det(), sp.Max(*[sp.Abs(e) for e in law.phi])])
+    u, dth = _outputs("u", law.u), _outputs("dth", [*law.dtheta, *law.dxi])
+    check = _outputs("ds", [law.phi.det(), sp.Max(*[sp.Abs(e) for e in law.phi])])
     control = _function("control_@K@(const double *x, const double *terms, const double *R, const double *Rs, "
                         "const double *th, const double *g, double *u, double *dth, double *ds)", [u + dth + check],
                         [(f"u[{k}]", lhs) for k, (lhs, _) in enumerate(u)]
                         + [(f"dth[{k}]", lhs) for k, (lhs, _) in enumerate(dth)]
                         + [(f"ds[{k}]", lhs) for k, (lhs, _) in enumerate(check)], names, what)
+    return slide + control
 
-    # the physics: true parameters p, the inner loops' assumed ones p_hat
-    names = {**{z: f"z[{k}]" for k, z in enumerate(d.z)}, **{v: f"u[{k}]" for k, v in enumerate(d.u)},
-             **{s: f"pt[{k}]" for k, s in enumerate(p)}, **{s: f"pm[{k}]" for k, s in enumerate(p_hat)},
-             **{s: f"sh[{k}]" for k, s in enumerate(shared_symbols)}}
-    physics = out("zdot", [e.xreplace(dict(zip(shared, shared_symbols))) for e in d.z_dot])
-    dyn = _function("dyn_@K@(const double *z, const double *u, const double *pt, const double *pm, const double *sh, "
-                    "double *zdot)", [physics], [(f"zdot[{k}]", lhs) for k, (lhs, _) in enumerate(physics)], names,
-                    what)
-    bounds = [f"    if (!(fabs(z[{plant.state_names.index(b.state)}]) < {float(b.limit)!r})) return 1;"
-              for b in d.domain]
-    domain = "\n".join(["static int domain_@K@(const double *z) {", *bounds, "    (void)z;", "    return 0;", "}", ""])
-    role = "leader" if leader else "follower"
-    header = (f"/* kind @K@: {plant.name}, {settings.variant}, phi_mode {settings.phi_mode}, adaptive sign "
-              f"{settings.adaptive_sign}, {nmf} MFs, {role} */\n")
-    return _KindCode(header + own + slide + control + dyn + domain, measured=len(d.w), controller_states=2 * n * nmf,
-                     parameters=len(p), shared=len(shared))
+
+@dataclass(frozen=True)
+class _KindCode:
+    """The generated functions of one kind (names with the suffix ``@K@``) and its sizes."""
+
+    code: str
+    measured: int
+    controller_states: int
+    parameters: int
+    shared: int
 
 
 _GENERATED: dict = {}
 
 
-def _kind_code(plant: Plant, settings: ControllerSettings, leader: bool) -> _KindCode:
-    """:func:`_kind_functions`, remembered per plant object and settings structure (generation takes seconds)."""
-    key = (id(plant), _settings_structure(settings), leader)
+def _remembered(key: tuple, keep, make):
+    """``make()``, remembered under ``key`` in this process (generation takes seconds); ``keep`` is held
+    with it, so that the ``id`` in the key stays valid."""
     if key not in _GENERATED:
-        _GENERATED[key] = (plant, _kind_functions(plant, settings, leader))
+        _GENERATED[key] = (keep, make())
     return _GENERATED[key][1]
+
+
+def _kind_code(plant: Plant, settings: ControllerSettings, leader: bool) -> _KindCode:
+    """The C functions of one kind of agent, named with the suffix ``@K@`` (replaced by the kind's index)."""
+    plant_code = _remembered(("plant", id(plant), settings.phi_mode), plant,
+                             lambda: _plant_functions(plant, settings.phi_mode))
+    law_code = _remembered(("law", id(plant), _settings_structure(settings), leader), plant,
+                           lambda: _law_functions(plant, settings, leader))
+    role = "leader" if leader else "follower"
+    header = (f"/* kind @K@: {plant.name}, {settings.variant}, phi_mode {settings.phi_mode}, adaptive sign "
+              f"{settings.adaptive_sign}, {settings.basis.size} MFs, {role} */\n")
+    return _KindCode(header + plant_code.code + law_code, measured=len(plant.definition.w),
+                     controller_states=2 * plant.n * settings.basis.size, parameters=len(plant.parameter_names),
+                     shared=plant_code.shared)
 
 
 @dataclass(frozen=True)

@@ -1,34 +1,45 @@
-"""Engine benchmark: block diagram vs flattened engine vs jitcdde on a star of N quadrotors.
+"""Engine benchmark: block diagram vs flat engine (numpy and C backends) vs jitcdde, star of N quadrotors.
 
-Run from the repository root (about 8 minutes on 2 cores)::
+Run from the repository root::
 
-    .venv/bin/python benchmarks/bench_engines.py            # the table of docs/performance.md
-    .venv/bin/python benchmarks/bench_engines.py --profile  # where the flat engine's time goes (N = 100)
+    .venv/bin/python benchmarks/bench_engines.py            # the tables of docs/performance.md (~15 min, 2 cores)
+    .venv/bin/python benchmarks/bench_engines.py --quick    # N <= 100, short horizons (~3 min)
+    .venv/bin/python benchmarks/bench_engines.py --profile  # where the C backend's time goes (N = 100)
 
 Topology: a star, agent 1 pinned (it sees x_d = [1, 1]) and sending to every other agent, T = 0.5 s
 on every link, the paper's gains; seeded initial positions x, y ~ U(-0.5, 0.5) and attitudes
-phi, theta ~ U(-0.02, 0.02). The flat engine runs the full 20 s horizon. The block engine costs
-about 1 s of wall time per simulated second at N = 3 and grows linearly with N, so it runs a
-shorter horizon (``blocks_horizon_s``) and its time is extrapolated linearly to 20 s (both
-engines take exactly four right-hand-side evaluations per step, so cost per simulated second is
-constant). From N = 1000 python-control's ``interconnect`` would need tens of GB for its dense
-connection maps (3 GB at N = 300), so the network is wired with ``build_network`` minus the
-``interconnect`` call and only the flat engine runs (it never uses the diagram).
+phi, theta ~ U(-0.02, 0.02). Horizon 20 s, dt = 1e-3 (80 002 right-hand-side evaluations).
 
-jitcdde (optional ``bench`` extra) integrates the same network, written from the same symbolic
-definitions (plant: ``Plant.definition``; law: :func:`afsmc_blocks.symbolic.symbolic_law`), with its
-adaptive Bogacki-Shampine method; its C compilation and its integration are timed separately and
-its trajectories are compared with the flat engine's.
+* **flat, C backend** runs the full horizon. At every size its kernel is first generated and compiled
+  *cold* (an empty cache folder, nothing generated in memory), as for a first run on a new machine;
+  generation (sympy) and gcc are timed separately, and the C end-to-end time is that cold setup
+  plus the run. The kernel's hash is the same at every size: its source does not depend on N.
+* **flat, numpy backend** and the **block engine** cost the same per step at every step (four
+  evaluations), so they run a shorter horizon (``flat_numpy_horizon_s``, ``blocks_horizon_s``) and
+  their times are extrapolated linearly to 20 s. The block engine's diagram (python-control's
+  ``interconnect``) is built only for the sizes it runs: it needs about 3 GB at N = 300 and tens of
+  GB at N = 1000. The flat engine never builds it (``Network.system`` is lazy).
+* **jitcdde** (optional ``bench`` extra) integrates the same network, written from the same symbolic
+  definitions (plant: ``Plant.definition``; law: :func:`afsmc_blocks.symbolic.symbolic_law`), with its
+  adaptive Bogacki-Shampine method (rtol = atol = 1e-8); its setup, C compilation and integration are
+  timed separately and its trajectories are compared with the C backend's.
+
+CPU times (``time.process_time``) are the measure: the machine is shared, and wall times include
+waiting for a core.
 """
 
 from __future__ import annotations
 
 import argparse
+import atexit
 import cProfile
 import io
 import json
+import os
 import pstats
+import shutil
 import sys
+import tempfile
 import time
 import tracemalloc
 import warnings
@@ -52,12 +63,17 @@ OUTPUT_STEP = 0.5
 SIZES = (3, 10, 30, 100, 300, 1000)
 #: simulated seconds the block engine runs per size (then extrapolated to HORIZON)
 BLOCK_HORIZON = {3: 5.0, 10: 2.0, 30: 0.5, 100: 0.2, 300: 0.05}
-#: python-control's interconnect is skipped from this size on (dense maps: tens of GB)
-NO_DIAGRAM_FROM = 1000
-JITCDDE_SIZES = (3, 10, 30)
+#: simulated seconds the numpy backend runs per size (then extrapolated to HORIZON)
+NUMPY_HORIZON = {3: 2.0, 10: 2.0, 30: 2.0, 100: 2.0, 300: 1.0, 1000: 1.0}
+JITCDDE_SIZES = (3, 10, 30, 100)
+#: kernel cache folders of the run (removed at the end)
+_SCRATCH = tempfile.mkdtemp(prefix="afsmc_bench_")
+#: --quick: fewer sizes, shorter extrapolated horizons
+QUICK = {"sizes": (3, 10, 30, 100), "blocks": {3: 1.0, 10: 0.5, 30: 0.1, 100: 0.02},
+         "numpy": {3: 0.5, 10: 0.5, 30: 0.5, 100: 0.5}, "jitcdde": (3, 10)}
 
 
-def swarm(n_agents: int, seed: int = 0, diagram: bool = True) -> Network:
+def swarm(n_agents: int, seed: int = 0) -> Network:
     """A star of quadrotors, agent 1 pinned; seeded initial states (see the module docstring).
 
     Parameters
@@ -66,18 +82,12 @@ def swarm(n_agents: int, seed: int = 0, diagram: bool = True) -> Network:
         Number of quadrotors.
     seed : int
         Seed of the initial states.
-    diagram : bool
-        Build python-control's ``interconnect`` diagram (``False``: ``network.system`` is None;
-        only the flat engine can run it).
     """
     rng = np.random.default_rng(seed)
     agents = [AgentSpec(quadrotor(), {"x": rng.uniform(-0.5, 0.5), "y": rng.uniform(-0.5, 0.5),
                                       "phi": rng.uniform(-0.02, 0.02), "theta": rng.uniform(-0.02, 0.02)})
               for _ in range(n_agents)]
-    if diagram:
-        return build_network(graph.star(n_agents), agents, reference=[1.0, 1.0], delay=0.5)
-    with mock.patch("control.interconnect", return_value=None):
-        return build_network(graph.star(n_agents), agents, reference=[1.0, 1.0], delay=0.5)
+    return build_network(graph.star(n_agents), agents, reference=[1.0, 1.0], delay=0.5)
 
 
 def measure(run) -> tuple[SimulationResult, float, float]:
@@ -108,8 +118,8 @@ def _peak(run) -> int:
         tracemalloc.stop()
 
 
-def jitcdde_network(network: Network):
-    """The same network as a jitcdde problem: ``(dde, state_labels)``, not yet compiled.
+def jitcdde_network(network: Network, labels: list[str]):
+    """The same network as a jitcdde problem, not yet compiled.
 
     The state layout is the flat engine's. Packets are written out from delayed states: the
     x-parts of agent j at ``t - T`` come from ``z_j(t - T)``, and ``s_j(t - T)`` from ``z_j(t - T)``
@@ -122,6 +132,8 @@ def jitcdde_network(network: Network):
     ----------
     network : Network
         A network of build_network with exact delays.
+    labels : list of str
+        Its state labels (``SimulationResult.state_labels``).
     """
     import symengine as se
     import sympy as sp
@@ -130,7 +142,6 @@ def jitcdde_network(network: Network):
     from afsmc_blocks.controllers import _settings_key
     from afsmc_blocks.symbolic import symbolic_law
 
-    labels = list(network.system.state_labels)
     helpers, cache, templates = [], {}, {}
 
     def template(i):
@@ -234,93 +245,224 @@ def jitcdde_network(network: Network):
     # the helpers are built in dependency order; jitcxde_common's own sort is recursive and
     # quadratic (a RecursionError from about 1000 helpers: N = 10 has ~4000), so it is bypassed
     with mock.patch("jitcdde._jitcdde.sort_helpers", list):
-        return jitcdde(rhs, helpers=helpers, max_delay=max_delay, verbose=False), labels
+        return jitcdde(rhs, helpers=helpers, max_delay=max_delay, verbose=False)
 
 
-def _run_jitcdde(n_agents: int, flat: SimulationResult, tolerance: float = 1e-8) -> dict:
-    network = swarm(n_agents)
+def _run_jitcdde(network: Network, reference: SimulationResult, tolerance: float = 1e-8) -> dict:
     start = time.perf_counter()
-    dde, labels = jitcdde_network(network)
+    dde = jitcdde_network(network, reference.state_labels)
     setup = time.perf_counter() - start
     start = time.perf_counter()
     dde.compile_C(simplify=False, do_cse=False, verbose=False)
     compile_time = time.perf_counter() - start
     dde.set_integration_parameters(rtol=tolerance, atol=tolerance)
-    dde.constant_past(flat.states[0])
+    dde.constant_past(reference.states[0])
     wall, cpu = time.perf_counter(), time.process_time()
     dde.step_on_discontinuities()
-    states = [dde.integrate(t) for t in flat.t[1:]]
+    states = [dde.integrate(t) for t in reference.t[1:]]
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    labels = reference.state_labels
     positions = [k for k, lab in enumerate(labels) if lab.endswith(("_x", "_y")) and lab.startswith("plant")]
-    diff = np.abs(np.array(states)[:, positions] - flat.states[1:, positions]).max()
+    diff = np.abs(np.array(states)[:, positions] - reference.states[1:, positions]).max()
+    steps = _count_jitcdde_steps(dde, reference)
     return {"setup_s": setup, "compile_s": compile_time, "integrate_wall_s": wall, "integrate_cpu_s": cpu,
-            "tolerance": tolerance, "max_abs_position_diff_vs_flat": float(diff)}
+            "end_to_end_s": setup + compile_time + wall, "tolerance": tolerance,
+            "step_attempts": steps, "rhs_evaluations": 3 * steps, "us_per_eval": 1e6 * cpu / (3 * steps),
+            "max_abs_position_diff_vs_flat_c": float(diff)}
+
+
+class _CountingIntegrator:
+    """jitcdde's C integrator, counting its step attempts (three evaluations of f each, Bogacki-Shampine
+    with the first stage reused)."""
+
+    def __init__(self, inner):
+        self._inner, self.attempts = inner, 0
+
+    def get_next_step(self, *args):
+        self.attempts += 1
+        return self._inner.get_next_step(*args)
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+
+def _count_jitcdde_steps(dde, reference: SimulationResult) -> int:
+    """The step attempts of the same integration, run again (untimed) through :class:`_CountingIntegrator`."""
+    dde.purge_past()
+    dde.constant_past(reference.states[0])
+    dde._initiate()
+    dde.DDE = counter = _CountingIntegrator(dde.DDE)
+    dde.step_on_discontinuities()
+    for t in reference.t[1:]:
+        dde.integrate(t)
+    return counter.attempts
+
+
+def _compile_cold(network: Network) -> dict:
+    """Generate and compile the C backend's kernel from nothing: an empty cache and no generated code in
+    memory (the cost of a first run on a new machine)."""
+    from afsmc_blocks import flat_compiled
+    from afsmc_blocks.flat import _FlatNetwork
+
+    os.environ["AFSMC_CACHE_DIR"] = tempfile.mkdtemp(dir=_SCRATCH)  # the runs then find the kernel there
+    flat_compiled._GENERATED.clear()
+    start = time.perf_counter()
+    kernel = flat_compiled.CompiledRun(_FlatNetwork(network, None), 1e-3, 1).kernel
+    assert not kernel.cached
+    return {"c_cold_setup_s": time.perf_counter() - start, "c_generate_s": kernel.generate_seconds,
+            "c_gcc_s": kernel.compile_seconds, "c_kernel": kernel.digest}
+
+
+def _row(n: int, plan: dict, jitcdde: bool) -> dict:
+    row = {"N": n}
+    start = time.perf_counter()
+    network = swarm(n)
+    row["build_s"] = time.perf_counter() - start
+
+    # flat, C backend: a cold compile (as on a new machine), then the run with the kernel loaded
+    row |= _compile_cold(network)
+    flat, row["c_wall_s"], row["c_cpu_s"] = measure(
+        lambda: simulate_flat(network, HORIZON, output_step=OUTPUT_STEP, backend="c"))
+    row["rhs_evaluations"], row["history_bytes"] = flat.rhs_evaluations, flat.history_bytes
+    row["c_us_per_eval"] = 1e6 * row["c_cpu_s"] / flat.rhs_evaluations
+    row["c_peak_MB_1s"] = _peak(lambda: simulate_flat(network, 1.0, output_step=OUTPUT_STEP, backend="c")) / 2**20
+    row["c_end_to_end_s"] = row["c_cold_setup_s"] + row["c_wall_s"]
+    print(f"  N = {n}: C {row['c_cpu_s']:.2f} s CPU; cold kernel: generate {row['c_generate_s']:.1f} s, "
+          f"gcc {row['c_gcc_s']:.1f} s", flush=True)
+
+    def short_c(horizon):
+        """The C backend over a shorter horizon, sampled every 0.05 s, for the comparisons."""
+        return simulate_flat(network, horizon, output_step=0.05, backend="c")
+
+    horizon = plan["numpy"].get(n)
+    if horizon:
+        numpy, wall, cpu = measure(lambda: simulate_flat(network, horizon, output_step=0.05, backend="numpy"))
+        scale = HORIZON / horizon
+        row |= {"numpy_horizon_s": horizon, "numpy_wall_s": wall * scale, "numpy_cpu_s": cpu * scale,
+                "numpy_us_per_eval": 1e6 * cpu / numpy.rhs_evaluations,
+                "numpy_peak_MB_1s": _peak(lambda: simulate_flat(network, 1.0, output_step=OUTPUT_STEP,
+                                                                backend="numpy")) / 2**20,
+                "numpy_over_c_cpu": cpu * scale / row["c_cpu_s"],
+                "max_abs_diff_c_numpy": _max_difference(short_c(horizon), numpy)}
+        print(f"  N = {n}: numpy {row['numpy_cpu_s']:.1f} s CPU (extrapolated)", flush=True)
+
+    horizon = plan["blocks"].get(n)
+    if horizon:
+        blocks, wall, cpu = measure(lambda: simulate(network, horizon, output_step=0.05))
+        scale = HORIZON / horizon
+        row |= {"blocks_horizon_s": horizon, "blocks_wall_s": wall * scale, "blocks_cpu_s": cpu * scale,
+                "blocks_over_c_cpu": cpu * scale / row["c_cpu_s"], "blocks_over_c_wall": wall * scale / row["c_wall_s"],
+                "max_abs_diff_c_blocks": _max_difference(short_c(horizon), blocks)}
+        print(f"  N = {n}: blocks {row['blocks_cpu_s']:.0f} s CPU (extrapolated)", flush=True)
+    if jitcdde and n in plan["jitcdde"]:
+        row["jitcdde"] = jit = _run_jitcdde(network, flat)
+        row["c_over_jitcdde_integration_cpu"] = row["c_cpu_s"] / jit["integrate_cpu_s"]
+        row["jitcdde_over_c_end_to_end"] = jit["end_to_end_s"] / row["c_end_to_end_s"]
+        print(f"  N = {n}: jitcdde compile {jit['compile_s']:.1f} s, integrate {jit['integrate_cpu_s']:.2f} s CPU",
+              flush=True)
+    return row
+
+
+def _fit(rows: list[dict], key: str) -> dict:
+    """Cost per evaluation against N: the affine fit over all sizes and the log-log slope over N >= 30."""
+    sizes = np.array([r["N"] for r in rows if key in r], dtype=float)
+    cost = np.array([r[key] for r in rows if key in r])
+    if len(sizes) < 2:
+        return {}
+    slope, intercept = np.polyfit(sizes, cost, 1)
+    big = sizes >= 30
+    loglog = float(np.polyfit(np.log(sizes[big]), np.log(cost[big]), 1)[0]) if big.sum() > 1 else None
+    return {"us_per_eval_fixed": float(intercept), "us_per_eval_per_agent": float(slope), "loglog_slope_N>=30": loglog}
+
+
+def _profile(n: int = 100) -> None:
+    """cProfile of one C-backend run: the kernel (the ctypes call in ``CompiledRun.advance``) against Python."""
+    network = swarm(n)
+    simulate_flat(network, 0.01, backend="c")  # kernel compiled or loaded outside the profile
+    network = swarm(n)
+    profile = cProfile.Profile()
+    profile.runcall(simulate_flat, network, 2.0, output_step=OUTPUT_STEP, backend="c")
+    stats = pstats.Stats(profile)
+    total = sum(v[2] for v in stats.stats.values())  # tottime of every function
+    kernel = sum(v[2] for k, v in stats.stats.items() if k[2] == "advance")
+    print(f"N = {n}, 2 s: {total:.2f} s profiled, of which {kernel:.2f} s ({100 * kernel / total:.0f} %) in the C "
+          f"kernel (CompiledRun.advance) and {total - kernel:.2f} s in Python (network compilation, setup, results)")
+    text = io.StringIO()
+    pstats.Stats(profile, stream=text).sort_stats("tottime").print_stats(12)
+    print(text.getvalue())
+
+
+def _table(report: dict) -> str:
+    """The markdown tables of docs/performance.md."""
+    def f(v, fmt):
+        return "—" if v is None else format(v, fmt)
+
+    lines = ["| N | C CPU s | C wall s | C µs/eval | numpy CPU s¹ | blocks CPU s¹ | **blocks/C** | numpy/C "
+             "| RHS evals | ring | C peak (1 s run) | max Δ C vs numpy | max Δ C vs blocks |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in report["rows"]:
+        lines.append(f"| {r['N']} | {r['c_cpu_s']:.2f} | {r['c_wall_s']:.2f} | {r['c_us_per_eval']:.1f} "
+                     f"| {f(r.get('numpy_cpu_s'), '.0f')} | {f(r.get('blocks_cpu_s'), '.0f')} "
+                     f"| **{f(r.get('blocks_over_c_cpu'), '.0f')}×** | {f(r.get('numpy_over_c_cpu'), '.0f')}× "
+                     f"| {r['rhs_evaluations']:,} | {r['history_bytes'] / 1024:.0f} KiB | {r['c_peak_MB_1s']:.1f} MB "
+                     f"| {f(r.get('max_abs_diff_c_numpy'), '.1e')} | {f(r.get('max_abs_diff_c_blocks'), '.1e')} |")
+    lines += ["", "| N | jitcdde setup s | jitcdde compile s | jitcdde integrate CPU s | jitcdde end-to-end s "
+              "| C generate + gcc s (cold) | C CPU s | **C / jitcdde integration** | C end-to-end s (cold) "
+              "| **jitcdde / C end-to-end** | jitcdde RHS evals | jitcdde µs/eval | C µs/eval | max Δ position |",
+              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in report["rows"]:
+        j = r.get("jitcdde")
+        if j:
+            lines.append(f"| {r['N']} | {j['setup_s']:.1f} | {j['compile_s']:.1f} | {j['integrate_cpu_s']:.2f} "
+                         f"| {j['end_to_end_s']:.1f} | {r['c_generate_s']:.1f} + {r['c_gcc_s']:.1f} "
+                         f"| {r['c_cpu_s']:.2f} | **{r['c_over_jitcdde_integration_cpu']:.2f}×** "
+                         f"| {r['c_end_to_end_s']:.1f} | **{r['jitcdde_over_c_end_to_end']:.1f}×** "
+                         f"| {j['rhs_evaluations']:,} | {j['us_per_eval']:.1f} | {r['c_us_per_eval']:.1f} "
+                         f"| {j['max_abs_position_diff_vs_flat_c']:.1e} |")
+    return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> dict:
-    """Run the benchmark, print the table and write ``benchmarks/results.json``.
+    """Run the benchmark, print the tables and write ``benchmarks/results.json``.
 
     Parameters
     ----------
     argv : list of str, optional
-        Command-line arguments (``--sizes``, ``--no-jitcdde``, ``--profile``).
+        Command-line arguments (``--sizes``, ``--quick``, ``--no-jitcdde``, ``--profile``, ``--out``).
     """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
+    parser.add_argument("--sizes", type=int, nargs="*")
+    parser.add_argument("--quick", action="store_true", help="N <= 100, shorter extrapolated horizons (~3 min)")
     parser.add_argument("--no-jitcdde", action="store_true")
-    parser.add_argument("--profile", action="store_true", help="cProfile the flat engine at N = 100 (2 s) and stop")
-    parser.add_argument("--out", default=str(Path(__file__).with_name("results.json")))
+    parser.add_argument("--profile", action="store_true", help="cProfile the C backend at N = 100 (2 s) and stop")
+    parser.add_argument("--out", default=None, help="results file (default benchmarks/results.json; "
+                                                    "results_quick.json with --quick)")
     args = parser.parse_args(argv)
     warnings.simplefilter("ignore")  # jitcdde's notes on sampling and its beta configuration
-
+    atexit.register(shutil.rmtree, _SCRATCH, ignore_errors=True)
+    os.environ["AFSMC_CACHE_DIR"] = tempfile.mkdtemp(dir=_SCRATCH)
     if args.profile:
-        network = swarm(100)
-        profile = cProfile.Profile()
-        profile.runcall(simulate_flat, network, 2.0, output_step=OUTPUT_STEP)
-        text = io.StringIO()
-        pstats.Stats(profile, stream=text).sort_stats("tottime").print_stats(20)
-        print(text.getvalue())
+        _profile()
         return {}
-
+    plan = ({"sizes": SIZES, "blocks": BLOCK_HORIZON, "numpy": NUMPY_HORIZON, "jitcdde": JITCDDE_SIZES}
+            if not args.quick else QUICK)
+    sizes = args.sizes or plan["sizes"]
+    out = Path(args.out or Path(__file__).with_name("results_quick.json" if args.quick else "results.json"))
     rows = []
-    for n in args.sizes:
-        row = {"N": n}
-        diagram = n < NO_DIAGRAM_FROM
-        start = time.perf_counter()
-        network = swarm(n, diagram=diagram)
-        row["build_s"] = time.perf_counter() - start
-        flat, row["flat_wall_s"], row["flat_cpu_s"] = measure(
-            lambda: simulate_flat(network, HORIZON, output_step=OUTPUT_STEP))  # noqa: B023
-        row["rhs_evaluations"] = flat.rhs_evaluations
-        row["history_bytes"] = flat.history_bytes
-        row["flat_peak_MB_1s"] = _peak(lambda: simulate_flat(network, 1.0, output_step=OUTPUT_STEP)) / 2**20  # noqa: B023
-        if diagram and n in BLOCK_HORIZON:
-            horizon = BLOCK_HORIZON[n]
-            blocks, wall, cpu = measure(lambda: simulate(network, horizon, output_step=OUTPUT_STEP))  # noqa: B023
-            scale = HORIZON / horizon
-            row |= {"blocks_horizon_s": horizon, "blocks_wall_s": wall * scale, "blocks_cpu_s": cpu * scale,
-                    "blocks_peak_MB_short": _peak(lambda: simulate(network, 0.02, output_step=OUTPUT_STEP))  # noqa: B023
-                    / 2**20,
-                    "speedup_wall": wall * scale / row["flat_wall_s"], "speedup_cpu": cpu * scale / row["flat_cpu_s"]}
-            row["max_abs_diff_blocks_flat"] = _max_difference(blocks, flat)
-        if not args.no_jitcdde and n in JITCDDE_SIZES:
-            row["jitcdde"] = _run_jitcdde(n, flat)
-        rows.append(row)
-        print(json.dumps(row), flush=True)
+    for n in sizes:
+        rows.append(_row(n, plan, not args.no_jitcdde))
+        print(json.dumps(rows[-1]), flush=True)
 
     # memory does not grow with the horizon: the same network for 1 s and 4 s
     network = swarm(30)
-    growth = {f"{T:g}s": _peak(lambda: simulate_flat(network, T, output_step=T)) / 2**20 for T in (1.0, 4.0)}  # noqa: B023
-    sizes = np.array([r["N"] for r in rows], dtype=float)
-    flat_cpu = np.array([r["flat_cpu_s"] for r in rows])
-    big = sizes >= 100
-    report = {"rows": rows, "flat_peak_MB_by_horizon_N30": growth,
-              "flat_cpu_slope_s_per_agent_N>=100": float(np.polyfit(sizes[big], flat_cpu[big], 1)[0]) if big.sum() > 1
-              else None,
-              "flat_cpu_loglog_slope": float(np.polyfit(np.log(sizes), np.log(flat_cpu), 1)[0]) if len(rows) > 1
-              else None}
-    Path(args.out).write_text(json.dumps(report, indent=2))
+    growth = {f"{T:g}s": _peak(lambda: simulate_flat(network, T, output_step=T, backend="c")) / 2**20  # noqa: B023
+              for T in (1.0, 4.0)}
+    report = {"rows": rows, "quick": args.quick, "c_peak_MB_by_horizon_N30": growth,
+              "c_fit": _fit(rows, "c_us_per_eval"), "numpy_fit": _fit(rows, "numpy_us_per_eval"),
+              "load_average": os.getloadavg()}
+    out.write_text(json.dumps(report, indent=2))
     print(json.dumps({k: v for k, v in report.items() if k != "rows"}, indent=2))
+    print(_table(report))
     return report
 
 
