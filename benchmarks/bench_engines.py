@@ -355,7 +355,12 @@ def _row(n: int, plan: dict, jitcdde: bool) -> dict:
                 "max_abs_diff_c_blocks": _max_difference(short_c(horizon), blocks)}
         print(f"  N = {n}: blocks {row['blocks_cpu_s']:.0f} s CPU (extrapolated)", flush=True)
     if jitcdde and n in plan["jitcdde"]:
+        # accuracy-matched extra: the C backend at a 5x larger step, against its own dt = 1e-3 run
+        coarse, _, row["c_dt5ms_cpu_s"] = measure(
+            lambda: simulate_flat(network, HORIZON, dt=5e-3, output_step=OUTPUT_STEP, backend="c"))
+        row["c_dt5ms_max_abs_diff_vs_dt1ms"] = _max_difference(coarse, flat)
         row["jitcdde"] = jit = _run_jitcdde(network, flat)
+        row["c_dt5ms_over_jitcdde_integration_cpu"] = row["c_dt5ms_cpu_s"] / jit["integrate_cpu_s"]
         row["c_over_jitcdde_integration_cpu"] = row["c_cpu_s"] / jit["integrate_cpu_s"]
         row["jitcdde_over_c_end_to_end"] = jit["end_to_end_s"] / row["c_end_to_end_s"]
         print(f"  N = {n}: jitcdde compile {jit['compile_s']:.1f} s, integrate {jit['integrate_cpu_s']:.2f} s CPU",
@@ -419,6 +424,12 @@ def _table(report: dict) -> str:
                          f"| {r['c_end_to_end_s']:.1f} | **{r['jitcdde_over_c_end_to_end']:.1f}×** "
                          f"| {j['rhs_evaluations']:,} | {j['us_per_eval']:.1f} | {r['c_us_per_eval']:.1f} "
                          f"| {j['max_abs_position_diff_vs_flat_c']:.1e} |")
+    lines += ["", "| N | C CPU s at dt = 5 ms | max Δ state vs dt = 1 ms | C (5 ms) / jitcdde integration |",
+              "|---:|---:|---:|---:|"]
+    for r in report["rows"]:
+        if "c_dt5ms_cpu_s" in r:
+            lines.append(f"| {r['N']} | {r['c_dt5ms_cpu_s']:.3f} | {r['c_dt5ms_max_abs_diff_vs_dt1ms']:.1e} "
+                         f"| {r['c_dt5ms_over_jitcdde_integration_cpu']:.2f}× |")
     return "\n".join(lines)
 
 
