@@ -11,6 +11,11 @@ delivers at stage ``j`` of step ``n`` the packet recorded at stage ``j`` of step
 t = 0 packet before t = 0 (SPEC §10). So the two engines agree to rounding error, and their
 results have the same columns.
 
+Two backends run it (``backend=``): numpy, as above, and C (:mod:`afsmc_blocks.flat_compiled`): the
+same steps, stages, ring and checks, compiled from C generated per kind of agent from the same
+symbolic definitions, 100-1000 times faster. ``auto`` uses C when gcc is installed and the links
+are exact (Padé networks stay on numpy). Both agree to rounding error.
+
 The exact-delay history is one ring of ``m_max + 1`` steps. It holds the four stage packets of
 every agent that sends over a delayed link, so its memory is set by the longest delay, not by
 the horizon.

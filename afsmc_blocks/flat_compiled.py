@@ -50,8 +50,10 @@ import shutil
 import subprocess
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import sympy as sp
@@ -62,8 +64,11 @@ from .errors import CompiledBackendError
 from .plants.base import Plant
 from .symbolic import FREE_GROUPS, GAIN_NAMES, symbolic_law
 
-__all__ = ["CompiledKernel", "compile_kernel", "kernel_source", "cache_dir", "compiler", "unsupported_reason",
-           "COMPILE_FLAGS"]
+if TYPE_CHECKING:
+    from .flat import _FlatNetwork
+
+__all__ = ["CompiledRun", "CompiledKernel", "AgentKind", "compile_kernel", "kernel_source", "cache_dir", "compiler",
+           "unsupported_reason", "chunk_planner", "COMPILE_FLAGS"]
 
 #: gcc flags of the kernel: optimised, no contraction of ``a * b + c`` into one rounding (to stay close to
 #: numpy), and libm calls that need not set ``errno`` (the results are the same IEEE values).
@@ -318,8 +323,20 @@ def _kind_code(plant: Plant, settings: ControllerSettings, leader: bool) -> _Kin
 
 
 @dataclass(frozen=True)
-class _KindSpec:
-    """One kind of agent of a network: what selects its generated functions."""
+class AgentKind:
+    """One kind of agent: what selects its generated functions.
+
+    Agents of one kind share the generated code; their parameters, gains, reference, pinning and
+    in-degree are run-time values.
+
+    Attributes
+    ----------
+    plant : Plant
+    settings : ControllerSettings
+        Its structure counts (variant, ``phi_mode``, adaptive sign, basis), not its gains.
+    leader : bool
+        The leader law (no neighbours, pinned) or the follower law.
+    """
 
     plant: Plant
     settings: ControllerSettings
@@ -327,23 +344,26 @@ class _KindSpec:
 
     @property
     def key(self) -> tuple:
+        """Identity of the kind within this process."""
         return (id(self.plant), _settings_structure(self.settings), self.leader)
 
     @property
     def label(self) -> str:
+        """A stable text of the kind (it orders the kinds in a kernel)."""
         return f"{self.plant.name}|{_settings_structure(self.settings)!r}|{self.leader}"
 
     @property
     def code(self) -> _KindCode:
+        """The generated functions (remembered in this process)."""
         return _kind_code(self.plant, self.settings, self.leader)
 
 
-def kernel_source(kinds) -> str:
+def kernel_source(kinds: Sequence[AgentKind]) -> str:
     """The C source of a kernel: the generated functions of ``kinds``, their table and the engine.
 
     Parameters
     ----------
-    kinds : sequence of _KindSpec
+    kinds : sequence of AgentKind
         In the order of their indices in the table.
 
     Returns
@@ -504,7 +524,7 @@ class CompiledRun:
         Size of the delay ring.
     """
 
-    def __init__(self, model, h: float, stride: int):
+    def __init__(self, model: _FlatNetwork, h: float, stride: int):
         self.model, self.h, self.stride = model, float(h), int(stride)
         N, n, L = model.n_agents, model.n, len(model.links)
         self.n = n
@@ -521,7 +541,7 @@ class CompiledRun:
             pm, pt = _columns(law.p_model, size), _columns(g.p_true, size)
             gains = [getattr(settings, name) for name in GAIN_NAMES]
             for k, row in enumerate(g.rows):
-                spec = _KindSpec(law.plant, settings, bool(law.leader[k]))
+                spec = AgentKind(law.plant, settings, bool(law.leader[k]))
                 kinds.setdefault(spec.key, spec)
                 agent_kind[row] = list(kinds).index(spec.key)
                 rows_params[row] = np.concatenate([pm[k], pt[k], gains, law.reference,
@@ -639,7 +659,7 @@ class CompiledRun:
         return int(self.progress[1])
 
 
-def chunk_planner(target: float = _CHUNK_SECONDS):
+def chunk_planner(target: float = _CHUNK_SECONDS) -> Callable[[int], int]:
     """``chunk(steps_done) -> steps`` aiming at ``target`` seconds per C call (from the last call's speed).
 
     Parameters

@@ -103,10 +103,15 @@ def measure(run) -> tuple[SimulationResult, float, float]:
     return result, time.perf_counter() - wall, time.process_time() - cpu
 
 
-def _max_difference(a: SimulationResult, b: SimulationResult) -> float:
-    """Largest state difference at the sample times the two results share."""
+def _positions(labels: list[str]) -> list[int]:
+    """The state columns of the quadrotors' positions x, y."""
+    return [k for k, lab in enumerate(labels) if lab.startswith("plant") and lab.endswith(("_x", "_y"))]
+
+
+def _max_difference(a: SimulationResult, b: SimulationResult, columns=slice(None)) -> float:
+    """Largest state difference (in ``columns``) at the sample times the two results share."""
     rows = [(i, k) for i, t in enumerate(a.t) for k in np.flatnonzero(np.isclose(b.t, t, rtol=0, atol=1e-9))]
-    return float(max(np.abs(a.states[i] - b.states[k]).max() for i, k in rows))
+    return float(max(np.abs(a.states[i, columns] - b.states[k, columns]).max() for i, k in rows))
 
 
 def _peak(run) -> int:
@@ -261,8 +266,7 @@ def _run_jitcdde(network: Network, reference: SimulationResult, tolerance: float
     dde.step_on_discontinuities()
     states = [dde.integrate(t) for t in reference.t[1:]]
     wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-    labels = reference.state_labels
-    positions = [k for k, lab in enumerate(labels) if lab.endswith(("_x", "_y")) and lab.startswith("plant")]
+    positions = _positions(reference.state_labels)
     diff = np.abs(np.array(states)[:, positions] - reference.states[1:, positions]).max()
     steps = _count_jitcdde_steps(dde, reference)
     return {"setup_s": setup, "compile_s": compile_time, "integrate_wall_s": wall, "integrate_cpu_s": cpu,
@@ -359,6 +363,7 @@ def _row(n: int, plan: dict, jitcdde: bool) -> dict:
         coarse, _, row["c_dt5ms_cpu_s"] = measure(
             lambda: simulate_flat(network, HORIZON, dt=5e-3, output_step=OUTPUT_STEP, backend="c"))
         row["c_dt5ms_max_abs_diff_vs_dt1ms"] = _max_difference(coarse, flat)
+        row["c_dt5ms_max_abs_position_diff_vs_dt1ms"] = _max_difference(coarse, flat, _positions(flat.state_labels))
         row["jitcdde"] = jit = _run_jitcdde(network, flat)
         row["c_dt5ms_over_jitcdde_integration_cpu"] = row["c_dt5ms_cpu_s"] / jit["integrate_cpu_s"]
         row["c_over_jitcdde_integration_cpu"] = row["c_cpu_s"] / jit["integrate_cpu_s"]
@@ -424,11 +429,14 @@ def _table(report: dict) -> str:
                          f"| {r['c_end_to_end_s']:.1f} | **{r['jitcdde_over_c_end_to_end']:.1f}×** "
                          f"| {j['rhs_evaluations']:,} | {j['us_per_eval']:.1f} | {r['c_us_per_eval']:.1f} "
                          f"| {j['max_abs_position_diff_vs_flat_c']:.1e} |")
-    lines += ["", "| N | C CPU s at dt = 5 ms | max Δ state vs dt = 1 ms | C (5 ms) / jitcdde integration |",
-              "|---:|---:|---:|---:|"]
+    lines += ["", "| N | C CPU s at dt = 5 ms | max Δ position vs dt = 1 ms | max Δ state vs dt = 1 ms "
+              "| jitcdde max Δ position vs C (1 ms) | C (5 ms) / jitcdde integration |",
+              "|---:|---:|---:|---:|---:|---:|"]
     for r in report["rows"]:
         if "c_dt5ms_cpu_s" in r:
-            lines.append(f"| {r['N']} | {r['c_dt5ms_cpu_s']:.3f} | {r['c_dt5ms_max_abs_diff_vs_dt1ms']:.1e} "
+            lines.append(f"| {r['N']} | {r['c_dt5ms_cpu_s']:.3f} | {r['c_dt5ms_max_abs_position_diff_vs_dt1ms']:.1e} "
+                         f"| {r['c_dt5ms_max_abs_diff_vs_dt1ms']:.1e} "
+                         f"| {r['jitcdde']['max_abs_position_diff_vs_flat_c']:.1e} "
                          f"| {r['c_dt5ms_over_jitcdde_integration_cpu']:.2f}× |")
     return "\n".join(lines)
 
