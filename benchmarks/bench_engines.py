@@ -14,11 +14,12 @@ phi, theta ~ U(-0.02, 0.02). Horizon 20 s, dt = 1e-3 (80 002 right-hand-side eva
   *cold* (an empty cache folder, nothing generated in memory), as for a first run on a new machine;
   generation (sympy) and gcc are timed separately, and the C end-to-end time is that cold setup
   plus the run. The kernel's hash is the same at every size: its source does not depend on N.
-* **flat, numpy backend** and the **block engine** cost the same per step at every step (four
-  evaluations), so they run a shorter horizon (``flat_numpy_horizon_s``, ``blocks_horizon_s``) and
-  their times are extrapolated linearly to 20 s. The block engine's diagram (python-control's
-  ``interconnect``) is built only for the sizes it runs: it needs about 3 GB at N = 300 and tens of
-  GB at N = 1000. The flat engine never builds it (``Network.system`` is lazy).
+* **flat, numpy backend** and the **block engine** cost the same at every step (four evaluations),
+  so they run a shorter horizon (``numpy_horizon_s``, ``blocks_horizon_s``) and their times are
+  extrapolated to 20 s: the fixed cost (measured as a run of one step) once, plus the rest scaled.
+  The block engine's diagram (python-control's ``interconnect``) is built, untimed
+  (``diagram_build_s``), only for the sizes it runs: it needs about 3 GB at N = 300 and tens of GB
+  at N = 1000. The flat engine never builds it (``Network.system`` is lazy).
 * **jitcdde** (optional ``bench`` extra) integrates the same network, written from the same symbolic
   definitions (plant: ``Plant.definition``; law: :func:`afsmc_blocks.symbolic.symbolic_law`), with its
   adaptive Bogacki-Shampine method (rtol = atol = 1e-8); its setup, C compilation and integration are
@@ -302,6 +303,15 @@ def _count_jitcdde_steps(dde, reference: SimulationResult) -> int:
     return counter.attempts
 
 
+def _extrapolated(run, horizon: float) -> tuple[SimulationResult, float, float]:
+    """``(result, wall s, CPU s)`` of ``run(HORIZON)`` estimated from ``run(horizon)``: the fixed cost (a run of
+    one step: the engine's setup) once, the rest scaled by ``HORIZON / horizon`` (every step costs the same)."""
+    _, setup_wall, setup_cpu = measure(lambda: run(1e-3))
+    result, wall, cpu = measure(lambda: run(horizon))
+    scale = HORIZON / horizon
+    return (result, setup_wall + max(wall - setup_wall, 0.0) * scale, setup_cpu + max(cpu - setup_cpu, 0.0) * scale)
+
+
 def _compile_cold(network: Network) -> dict:
     """Generate and compile the C backend's kernel from nothing: an empty cache and no generated code in
     memory (the cost of a first run on a new machine)."""
@@ -340,22 +350,24 @@ def _row(n: int, plan: dict, jitcdde: bool) -> dict:
 
     horizon = plan["numpy"].get(n)
     if horizon:
-        numpy, wall, cpu = measure(lambda: simulate_flat(network, horizon, output_step=0.05, backend="numpy"))
-        scale = HORIZON / horizon
-        row |= {"numpy_horizon_s": horizon, "numpy_wall_s": wall * scale, "numpy_cpu_s": cpu * scale,
-                "numpy_us_per_eval": 1e6 * cpu / numpy.rhs_evaluations,
+        numpy, wall, cpu = _extrapolated(lambda h: simulate_flat(network, h, output_step=0.05, backend="numpy"),
+                                         horizon)
+        row |= {"numpy_horizon_s": horizon, "numpy_wall_s": wall, "numpy_cpu_s": cpu,
+                "numpy_us_per_eval": 1e6 * cpu / row["rhs_evaluations"],
                 "numpy_peak_MB_1s": _peak(lambda: simulate_flat(network, 1.0, output_step=OUTPUT_STEP,
                                                                 backend="numpy")) / 2**20,
-                "numpy_over_c_cpu": cpu * scale / row["c_cpu_s"],
+                "numpy_over_c_cpu": cpu / row["c_cpu_s"],
                 "max_abs_diff_c_numpy": _max_difference(short_c(horizon), numpy)}
         print(f"  N = {n}: numpy {row['numpy_cpu_s']:.1f} s CPU (extrapolated)", flush=True)
 
     horizon = plan["blocks"].get(n)
     if horizon:
-        blocks, wall, cpu = measure(lambda: simulate(network, horizon, output_step=0.05))
-        scale = HORIZON / horizon
-        row |= {"blocks_horizon_s": horizon, "blocks_wall_s": wall * scale, "blocks_cpu_s": cpu * scale,
-                "blocks_over_c_cpu": cpu * scale / row["c_cpu_s"], "blocks_over_c_wall": wall * scale / row["c_wall_s"],
+        start = time.perf_counter()
+        network.system  # noqa: B018  (python-control's interconnect, built here, outside the timed run)
+        row["diagram_build_s"] = time.perf_counter() - start
+        blocks, wall, cpu = _extrapolated(lambda h: simulate(network, h, output_step=0.05), horizon)
+        row |= {"blocks_horizon_s": horizon, "blocks_wall_s": wall, "blocks_cpu_s": cpu,
+                "blocks_over_c_cpu": cpu / row["c_cpu_s"], "blocks_over_c_wall": wall / row["c_wall_s"],
                 "max_abs_diff_c_blocks": _max_difference(short_c(horizon), blocks)}
         print(f"  N = {n}: blocks {row['blocks_cpu_s']:.0f} s CPU (extrapolated)", flush=True)
     if jitcdde and n in plan["jitcdde"]:
