@@ -45,10 +45,12 @@ def symbolic_basis(s: sp.Expr, settings: ControllerSettings, safe: bool) -> list
     basis = settings.basis
     logits = [-((s - sp.Float(c)) / sp.Float(basis.sigma)) ** 2 for c in basis.centres]
     if safe:
-        # unevaluated: sympy would only try (and fail) to order the logits, for seconds when they hold symbols
+        # evaluate=False: sympy would only search for dominated logits (there are none: each one is the
+        # largest somewhere), which takes seconds per channel; the arguments keep sympy's canonical order
         top = sp.Max(*logits, evaluate=False)
         logits = [lg - top for lg in logits]
-    mu = [sp.exp(lg) for lg in logits]
+    # exp(logit - Max) is not a special value either; evaluating it only queries the assumptions of the Max (slow)
+    mu = [sp.exp(lg, evaluate=not safe) for lg in logits]
     total = sp.Add(*mu)
     return [m / total for m in mu]
 

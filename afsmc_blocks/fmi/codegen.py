@@ -6,7 +6,7 @@ The generated ``model.h`` holds only what is specific to the model (the contract
 types (``double``, ``unsigned int``), so the same header serves the FMI 2.0 and the FMI 3.0 runtime
 (``fmus/fmi2_template.c``, ``fmus/fmi3_template.c``, both through ``fmus/afsmc_runtime.h``). Each
 stage of the model's equations is reduced with common-subexpression elimination
-(:func:`sympy.cse`) and printed with :class:`sympy.printing.c.C99CodePrinter`; floating-point
+(:func:`sympy.cse`) and printed with :mod:`afsmc_blocks.codegen_c` (a C99 printer); floating-point
 constants are printed with the shortest representation that reads back as the same double.
 """
 
@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import json
 
-import sympy as sp
-from sympy.printing.c import C99CodePrinter
-
+from ..codegen_c import CPrinter, emit_stages
 from .model import ExportModel
 
 __all__ = ["generate_header", "GUID_PLACEHOLDER"]
@@ -35,25 +33,6 @@ def _causality(variable) -> str:
     return "VAR_INPUT" if variable.causality == "input" else "VAR_OTHER"
 
 
-class _Printer(C99CodePrinter):
-    """C99 printer whose floats read back exactly and whose symbols print as their C names.
-
-    Mapping symbols at print time (instead of substituting them) keeps sympy from rebuilding,
-    and re-simplifying, every ``Max`` of the safe softmax.
-    """
-
-    def __init__(self, names: dict):
-        super().__init__()
-        self.names = names
-
-    def _print_Float(self, expr):
-        return repr(float(expr))
-
-    def _print_Symbol(self, expr):
-        name = self.names.get(expr)
-        return name if name is not None else super()._print_Symbol(expr)
-
-
 def _c_string(text: str) -> str:
     return json.dumps(text, ensure_ascii=True)
 
@@ -63,20 +42,10 @@ def _table(ctype: str, name: str, size: str, values: list[str]) -> str:
     return f"static const {ctype} {name}[{size}] = {{\n    {body}\n}};\n"
 
 
-def _evaluate_body(model: ExportModel, printer: _Printer) -> list[str]:
+def _evaluate_body(model: ExportModel, printer: CPrinter) -> list[str]:
     names = printer.names
     names.update({sym: f"r[{model.index[name]}]" for name, sym in model.symbols.items()})
-    lines, count = [], 0
-    for s, stage in enumerate(model.stages):
-        temps, reduced = sp.cse([rhs for _, rhs in stage], symbols=sp.numbered_symbols(f"__t{s}_"))
-        lines.append(f"    /* stage {s + 1} */")
-        for k, (tsym, texpr) in enumerate(temps):
-            names[tsym] = f"t{s}_{k}"
-            lines.append(f"    const double t{s}_{k} = {printer.doprint(texpr)};")
-        for (lhs, _), expr in zip(stage, reduced):
-            cname, count = f"v{count}", count + 1
-            lines.append(f"    const double {cname} = {printer.doprint(expr)};  /* {lhs} */")
-            names[lhs] = cname
+    lines = emit_stages(model.stages, printer, ctype="double")
     lines.append("    /* outputs and derivatives */")
     for name, sym in model.targets.items():
         value = names.get(sym)
@@ -102,7 +71,7 @@ def generate_header(model: ExportModel, identifier: str, guid: str = GUID_PLACEH
     str
         C source, included (through ``fmus/afsmc_runtime.h``) by the FMI 2.0 and FMI 3.0 runtimes alike.
     """
-    printer = _Printer({})
+    printer = CPrinter({})
     variables = model.variables
     states, derivatives = model.states, model.derivatives
     inputs = model.names("input")
