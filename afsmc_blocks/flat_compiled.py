@@ -444,19 +444,22 @@ def compile_kernel(source: str, *, generate_seconds: float = 0.0) -> CompiledKer
     cached, seconds = path.is_file(), 0.0
     if not cached:
         folder.mkdir(parents=True, exist_ok=True)
-        c_file = folder / f"flat-{digest}.c"
-        c_file.write_text(source)
+        # private file names until done, then atomic renames: concurrent runs never read a half-written file
+        fd, c_partial = tempfile.mkstemp(suffix=".c", prefix=f"flat-{digest}-", dir=folder)
+        with os.fdopen(fd, "w") as handle:
+            handle.write(source)
         fd, partial = tempfile.mkstemp(suffix=".so.part", dir=folder)
         os.close(fd)
         try:
             start = time.perf_counter()
-            proc = subprocess.run([*command, str(c_file), "-o", partial, "-lm"], capture_output=True, text=True)
+            proc = subprocess.run([*command, c_partial, "-o", partial, "-lm"], capture_output=True, text=True)
             seconds = time.perf_counter() - start
             if proc.returncode != 0:
-                raise CompiledBackendError(f"{' '.join(command)} {c_file} failed:\n{proc.stderr[-4000:]}")
-            os.replace(partial, path)  # atomic: concurrent runs never load a half-written library
+                raise CompiledBackendError(f"{' '.join(command)} {c_partial} failed:\n{proc.stderr[-4000:]}")
+            os.replace(c_partial, path.with_suffix(".c"))  # kept next to the library, for reading
+            os.replace(partial, path)
         finally:
-            if os.path.exists(partial):
+            if os.path.exists(partial):  # a failed build keeps its source, named in the error
                 os.remove(partial)
     if digest not in _LOADED:
         library = ctypes.CDLL(str(path))
