@@ -35,7 +35,7 @@ from __future__ import annotations
 import copy
 import difflib
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,7 +49,8 @@ from .graph import CommunicationGraph, graph_from_arrays, named_graph
 from .network import AgentSpec, Network, build_network
 from .plants import get_plant
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario", "apply_overrides", "ENGINES", "SCHEMA"]
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario", "apply_overrides", "read_toml", "ENGINES",
+           "SCHEMA"]
 
 #: ``auto`` picks the flattened engine for more than 10 agents; ``fmu`` co-simulates agent FMUs.
 ENGINES = ("auto", "blocks", "flat", "fmu")
@@ -469,12 +470,31 @@ def load_scenario(path, overrides: Sequence[str] = ()) -> Scenario:
     """
     path = Path(path)
     source = str(path)
+    data = read_toml(path, lambda why: ScenarioError(f"{source}: cannot read the scenario file ({why})"),
+                     lambda why: ScenarioError(f"{source}: not valid TOML: {why}"))
+    return parse_scenario(apply_overrides(data, overrides, source), source)
+
+
+def read_toml(path: Path, unreadable: Callable[[str], Exception], invalid: Callable[[str], Exception]) -> dict:
+    """Read a TOML file, raising the caller's own error when it cannot be read or parsed.
+
+    Parameters
+    ----------
+    path : Path
+    unreadable : callable str -> Exception
+        Builds the error for an unreadable file from the OS's reason.
+    invalid : callable str -> Exception
+        Builds the error for a file that is not TOML from the parser's message.
+
+    Returns
+    -------
+    dict
+    """
     try:
         text = path.read_text()
     except OSError as exc:
-        raise ScenarioError(f"{source}: cannot read the scenario file ({exc.strerror})") from None
+        raise unreadable(exc.strerror) from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
-    return parse_scenario(apply_overrides(data, overrides, source), source)
+        raise invalid(str(exc)) from None

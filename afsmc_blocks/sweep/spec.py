@@ -50,7 +50,6 @@ import difflib
 import hashlib
 import json
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -59,7 +58,7 @@ from typing import Any
 import numpy as np
 
 from ..plants import get_plant
-from ..scenario import SCHEMA, ScenarioError
+from ..scenario import SCHEMA, ScenarioError, read_toml
 
 __all__ = ["SweepError", "GridAxis", "RandomAxis", "SweepSpec", "load_sweep", "parse_sweep", "set_key",
            "get_key", "DISTRIBUTIONS", "METRICS"]
@@ -476,14 +475,8 @@ def _random_axis(source: str, where: str, key: str, value, base: Mapping) -> Ran
 
 
 def _read_toml(path: Path, what: str, source: str, key: str) -> dict:
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise _fail(source, key, f"cannot read the {what} '{path}' ({exc.strerror})") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise _fail(source, key, f"the {what} '{path}' is not valid TOML: {exc}") from None
+    return read_toml(path, lambda why: _fail(source, key, f"cannot read the {what} '{path}' ({why})"),
+                     lambda why: _fail(source, key, f"the {what} '{path}' is not valid TOML: {why}"))
 
 
 def parse_sweep(data: Mapping, source: str = "<sweep>", root: Path | None = None) -> SweepSpec:
@@ -639,12 +632,6 @@ def load_sweep(path) -> SweepSpec:
     """
     path = Path(path)
     source = str(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SweepError(f"{source}: cannot read the sweep file ({exc.strerror})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepError(f"{source}: not valid TOML: {exc}") from None
+    data = read_toml(path, lambda why: SweepError(f"{source}: cannot read the sweep file ({why})"),
+                     lambda why: SweepError(f"{source}: not valid TOML: {why}"))
     return parse_sweep(data, source, root=path.parent)
