@@ -39,7 +39,7 @@ from .network import AGENT_SIGNALS, Network, signal_label
 from .plants.base import Plant
 from .simulate import SimulationResult, _check_horizon, _drive, _initial_vector, _RK4Run, _run_rk4, _time_grid
 
-__all__ = ["simulate_flat", "flat_system", "resolve_backend", "BACKENDS"]
+__all__ = ["simulate_flat", "flat_system", "resolve_backend", "BACKENDS", "METHODS"]
 
 
 class _Rows:
@@ -322,6 +322,9 @@ def _pade_order_of(network: Network) -> int | None:
 
 #: The backends of :func:`simulate_flat`: ``auto`` (C when it can, else numpy), ``numpy`` and ``c``.
 BACKENDS = ("auto", "numpy", "c")
+#: The integration methods of :func:`simulate_flat`: fixed-step ``rk4`` and the adaptive pairs of
+#: :mod:`afsmc_blocks.flat_adaptive`.
+METHODS = ("rk4", "bs23", "dopri5")
 
 
 def resolve_backend(network: Network, backend: str = "auto") -> str:
@@ -361,7 +364,8 @@ def resolve_backend(network: Network, backend: str = "auto") -> str:
 
 def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None, output_step: float | None = None,
                   progress: bool = False, consistent_start: bool | None = None,
-                  backend: str = "auto") -> SimulationResult:
+                  backend: str = "auto", method: str = "rk4", rtol: float | None = None,
+                  atol: float | None = None, max_step: float | None = None) -> SimulationResult:
     """Simulate a network with the flattened engine.
 
     Same semantics, step and samples as :func:`afsmc_blocks.simulate` (exact delays by the
@@ -379,7 +383,8 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
     t_final : float
         Horizon in seconds.
     dt : float, default 1e-3
-        Largest integration step; the step used divides every delay (``result.step``).
+        ``rk4``: largest integration step; the step used divides every delay (``result.step``).
+        Adaptive methods: the first step tried, and the default sample spacing.
     x0 : array_like, optional
         Initial state in the order of ``network.system.state_labels`` (default: the network's; the
         diagram is not built for that, the order is known from the blocks).
@@ -395,6 +400,16 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
         :mod:`afsmc_blocks.flat_compiled`) and runs in C; it supports exact links only, so
         Padé networks stay on numpy. ``auto`` uses ``c`` when gcc is installed and the network
         is supported, else ``numpy``.
+    method : {"rk4", "bs23", "dopri5"}, default "rk4"
+        ``rk4``: classical RK4 on a fixed step with the stage-exact delay ring (the block
+        engine's semantics, to rounding). ``bs23`` (Bogacki–Shampine 3(2)) and ``dopri5``
+        (Dormand–Prince 5(4)): error-controlled steps with a cubic Hermite delay history, on
+        the C backend only; the delays need no common step (:mod:`afsmc_blocks.flat_adaptive`).
+    rtol, atol : float, optional
+        Tolerances of an adaptive method's local error, ``atol + rtol * |x|`` per state
+        (default 1e-7 and 1e-9).
+    max_step : float, optional
+        Largest step of an adaptive method (it never exceeds the shortest positive delay).
 
     Returns
     -------
@@ -425,10 +440,21 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
     if not isinstance(network, Network):
         raise TypeError(f"simulate_flat() takes a Network from build_network, got {type(network).__name__}")
     _check_horizon(t_final, dt)
+    tolerances = _adaptive_options(method, backend, rtol, atol, max_step)
     backend = resolve_backend(network, backend)
     model = _FlatNetwork(network, _pade_order_of(network))
     model.check_layout(network)
     exact = model.pade_order is None
+    if tolerances is not None:
+        from .flat_adaptive import run_adaptive
+        from .flat_compiled import unsupported_reason
+
+        if backend != "c":
+            raise CompiledBackendError(f"method='{method}' runs on the C backend, which cannot run this network: "
+                                       f"{unsupported_reason(pade=not exact)}; use method='rk4'")
+        X, _ = _initial_vector(len(model.state_labels), model.initial_state, x0, False)
+        return run_adaptive(model, X, float(t_final), method=method, first_step=float(dt), max_step=max_step,
+                            output_step=output_step, progress=progress, **tolerances)
     h, n_steps, stride = _time_grid(t_final, dt, model.delay if exact else [], output_step)
     X, consistent_start = _initial_vector(len(model.state_labels), model.initial_state, x0, consistent_start)
     if backend == "c":
@@ -472,6 +498,37 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
         run = _run_rk4(stage, X, h, n_steps, stride, sample=model.sample, check=model.check, progress=progress)
     return run.result(model, h, rhs_evaluations=run.evaluations + passes, history_bytes=ring.nbytes,
                       backend="numpy")
+
+
+def _adaptive_options(method: str, backend: str, rtol: float | None, atol: float | None,
+                      max_step: float | None) -> dict | None:
+    """The tolerances of an adaptive ``method`` (None for ``rk4``), after checking every option.
+
+    Raises
+    ------
+    ValueError
+        For an unknown method, an adaptive method with ``backend="numpy"``, tolerances given to
+        ``rk4``, or a tolerance or ``max_step`` that is not positive and finite.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown integration method '{method}'; choose one of: {', '.join(METHODS)}")
+    options = {"rtol": rtol, "atol": atol, "max_step": max_step}
+    if method == "rk4":
+        given = [name for name, value in options.items() if value is not None]
+        if given:
+            raise ValueError(f"{', '.join(given)} set the adaptive methods' error control; method='rk4' takes a "
+                             "fixed step dt (choose method='bs23' or 'dopri5', or drop them)")
+        return None
+    if backend == "numpy":
+        raise ValueError(f"method='{method}' runs on the C backend; the numpy backend integrates with "
+                         "method='rk4' only (use backend='auto' or 'c')")
+    for name, value in options.items():
+        if value is not None and not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be positive and finite, got {value}")
+    from .flat_adaptive import DEFAULT_ATOL, DEFAULT_RTOL
+
+    return {"rtol": DEFAULT_RTOL if rtol is None else float(rtol),
+            "atol": DEFAULT_ATOL if atol is None else float(atol)}
 
 
 def _run_compiled(model: _FlatNetwork, X: np.ndarray, h: float, n_steps: int, stride: int,

@@ -463,8 +463,10 @@ def compile_kernel(source: str, *, generate_seconds: float = 0.0) -> CompiledKer
                 os.remove(partial)
     if digest not in _LOADED:
         library = ctypes.CDLL(str(path))
-        for name in ("afsmc_flat_start", "afsmc_flat_run"):
+        for name in ("afsmc_flat_start", "afsmc_flat_run", "afsmc_adaptive_start", "afsmc_adaptive_run"):
             getattr(library, name).restype = ctypes.c_int
+        library.afsmc_adaptive_history_bytes.restype = ctypes.c_long
+        library.afsmc_adaptive_free.restype = None
         _LOADED[digest] = library
     return CompiledKernel(path=path, digest=digest, cached=cached, generate_seconds=generate_seconds,
                           compile_seconds=seconds, library=_LOADED[digest])
@@ -519,6 +521,9 @@ class CompiledRun:
         Step.
     stride : int
         A sample every ``stride`` steps.
+    ring : bool, default True
+        Keep the fixed-step delay ring (``h`` divides every delay). The adaptive methods
+        (:mod:`afsmc_blocks.flat_adaptive`) keep their own history and pass False.
 
     Attributes
     ----------
@@ -527,7 +532,7 @@ class CompiledRun:
         Size of the delay ring.
     """
 
-    def __init__(self, model: _FlatNetwork, h: float, stride: int):
+    def __init__(self, model: _FlatNetwork, h: float, stride: int, ring: bool = True):
         self.model, self.h, self.stride = model, float(h), int(stride)
         N, n, L = model.n_agents, model.n, len(model.links)
         self.n = n
@@ -568,7 +573,7 @@ class CompiledRun:
         self.order = np.concatenate([g.rows for g in model.groups]).astype(_LONG)
         self.group_ptr = np.concatenate([[0], np.cumsum([len(g.rows) for g in model.groups])]).astype(_LONG)
 
-        steps = np.rint(model.delay / h).astype(_LONG)
+        steps = np.rint(model.delay / h).astype(_LONG) if ring else np.zeros(L, dtype=_LONG)
         delayed = np.flatnonzero(steps > 0)
         senders = np.unique(model.sender[delayed])
         self.slot_row = senders.astype(_LONG)

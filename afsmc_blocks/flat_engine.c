@@ -105,10 +105,9 @@ static void receive(const Net *net, long i, long first, long count, double *rest
     }
 }
 
-static int evaluate(Net *net, long step, int stage, double t, const double *X, double *xdot, int current,
-                    double *info) {
+/* The network's derivative at (t, X) into xdot, with what every link delivers already in net->dl. */
+static int evaluate(Net *net, double t, const double *X, double *xdot, double *info) {
     const long n = net->n;
-    deliver(net, step, stage, current);
     /* own terms: x, w, f1, Jf, Phi; the x-parts of every packet */
     for (long q = 0; q < net->N; q++) {
         long i = net->order[q];
@@ -207,7 +206,8 @@ static int diverged(const Net *net, const double *X) {
 /* The t = 0 packets with every link delivering the current packet; they fill the whole ring
  * (the constant pre-history P(0) of SPEC §10). */
 int afsmc_flat_start(Net *net, const double *X, double *info) {
-    int code = evaluate(net, 0, 0, 0.0, X, net->k1, 1, info);
+    deliver(net, 0, 0, 1);
+    int code = evaluate(net, 0.0, X, net->k1, info);
     if (code != OK) return code;
     for (long step = 0; step < net->ring_len; step++)
         for (int stage = 0; stage < 4; stage++) record(net, step, stage);
@@ -228,7 +228,8 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
     for (long step = n0; step < n1; step++) {
         double t = (double)step * h;
         progress[0] = step;
-        if ((code = evaluate(net, step, 0, t, X, k1, 0, info)) != OK) return code;
+        deliver(net, step, 0, 0);
+        if ((code = evaluate(net, t, X, k1, info)) != OK) return code;
         record(net, step, 0);
         if (step % net->stride == 0) {
             long r = progress[1];
@@ -238,13 +239,16 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
             progress[1] = r + 1;
         }
         for (long k = 0; k < S; k++) xs[k] = X[k] + h / 2 * k1[k];
-        if ((code = evaluate(net, step, 1, t + h / 2, xs, k2, 0, info)) != OK) return code;
+        deliver(net, step, 1, 0);
+        if ((code = evaluate(net, t + h / 2, xs, k2, info)) != OK) return code;
         record(net, step, 1);
         for (long k = 0; k < S; k++) xs[k] = X[k] + h / 2 * k2[k];
-        if ((code = evaluate(net, step, 2, t + h / 2, xs, k3, 0, info)) != OK) return code;
+        deliver(net, step, 2, 0);
+        if ((code = evaluate(net, t + h / 2, xs, k3, info)) != OK) return code;
         record(net, step, 2);
         for (long k = 0; k < S; k++) xs[k] = X[k] + h * k3[k];
-        if ((code = evaluate(net, step, 3, t + h, xs, k4, 0, info)) != OK) return code;
+        deliver(net, step, 3, 0);
+        if ((code = evaluate(net, t + h, xs, k4, info)) != OK) return code;
         record(net, step, 3);
         for (long k = 0; k < S; k++) X[k] = X[k] + h / 6 * (((k1[k] + 2 * k2[k]) + 2 * k3[k]) + k4[k]);
         if (diverged(net, X)) {
@@ -256,12 +260,326 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
     if (final) {
         /* the packets at t_final need the stage-0 history of step n1 */
         double t = (double)n1 * h;
-        if ((code = evaluate(net, n1, 0, t, X, net->k1, 0, info)) != OK) return code;
+        deliver(net, n1, 0, 0);
+        if ((code = evaluate(net, t, X, net->k1, info)) != OK) return code;
         long r = progress[1];
         t_out[r] = t;
         sample(net, y_out + r * n_out);
         for (long k = 0; k < S; k++) x_out[r * S + k] = X[k];
         progress[1] = r + 1;
+    }
+    return OK;
+}
+
+/* ======================================================================================= adaptive
+ * The same network with an embedded Runge-Kutta pair (Bogacki-Shampine 3(2) or Dormand-Prince 5(4),
+ * FSAL, the tableau from flat_compiled.py) and error control, for simulate_flat(method=...).
+ *
+ * The delay history is the accepted steps of the plant states of the agents whose past is needed,
+ * with their derivatives: a link of delay T > 0 delivers at time t the packet of its sender at
+ * tau = t - T, rebuilt from the cubic Hermite interpolant of the sender's plant state at tau (SPEC §10);
+ * the packet's s part needs what the sender received at tau, so its in-neighbours' plant states at
+ * tau - T_jk are interpolated too (s depends on the x-parts only: two levels, never more). Before
+ * t = 0 the packet is P(0) (the t = 0 packets of the start), kept apart from the interpolant so that
+ * the kink at t = 0 is not smeared. Steps end on the breakpoints (sums of delays, where the
+ * derivatives kink, and t_final) and never exceed the shortest positive delay, so every time the
+ * history is asked for is already integrated. The history keeps the points back to the longest
+ * two-level delay, in a ring this file allocates and grows (afsmc_adaptive_free releases it).
+ *
+ * An x-tap is one (agent, delay D > 0): the agent's own terms at t - D. An f-tap is one (sender,
+ * link delay T > 0): the whole packet at t - T, from its x-tap (sender, T) and the x-taps
+ * (in-neighbour k, T + T_jk) of what the sender received. Each link of T > 0 delivers an f-tap. */
+
+typedef struct {
+    /* the method */
+    long stages;
+    const double *A, *B, *E, *C;  /* (stages, stages) row-major, (stages), (stages), (stages) */
+    double exponent, rtol, atol, h_max, safety, fac_min, fac_max;
+    /* the history: plant states of the agents in hist_row, hist_nz values each, at offset hist_off in a point */
+    long n_hist, hist_width;
+    const long *hist_row, *hist_off, *hist_nz, *row_hist;  /* row_hist: the hist slot of an agent row, or -1 */
+    double d_max;
+    /* taps */
+    long n_xtap, xw;
+    const long *xtap_row;
+    const double *xtap_delay;
+    double *xtap_buf;  /* (n_xtap, xw): packet x-part (4n), x (4n), terms (2n + 3n^2), w, sh, z */
+    long x_xpart, x_x, x_terms, x_w, x_sh, x_z;
+    long n_ftap;
+    const long *ftap_row, *ftap_xtap, *ftap_in_ptr, *ftap_in_xtap;
+    const double *ftap_delay, *ftap_in_weight;
+    double *ftap_buf;  /* (n_ftap, 5n + 4n + 4n): packet, R, e */
+    const long *link_ftap;  /* per link: its f-tap, or -1 for T = 0 */
+    double *p0;            /* (N, 5n): the t = 0 packets */
+    /* breakpoints (ascending, the last one t_final) and sample times (ascending, the first 0) */
+    long n_bp, bp_next, n_samples, sample_next;
+    const double *bp, *t_samples;
+    /* state of the integration */
+    double t, h;
+    int last_rejected;
+    double *K;   /* (stages, n_state) */
+    double *xn;  /* (n_state) the step's new state */
+    double *xq;  /* (n_state) a sample's interpolated state */
+    double *dq;  /* (n_state) a sample's derivative (discarded) */
+    long accepted, rejected, evaluations;
+    /* the ring of accepted points (allocated here) */
+    long cap, head, count;
+    double *ht, *hz, *hf;  /* (cap), (cap, hist_width), (cap, hist_width) */
+} Adaptive;
+
+enum { STEP_UNDERFLOW = 4, NO_MEMORY = 5 };
+
+#include <stdlib.h>
+#include <string.h>
+
+void afsmc_adaptive_free(Adaptive *ad) {
+    free(ad->ht);
+    free(ad->hz);
+    free(ad->hf);
+    ad->ht = ad->hz = ad->hf = NULL;
+    ad->cap = ad->count = ad->head = 0;
+}
+
+/* bytes held by the history ring */
+long afsmc_adaptive_history_bytes(const Adaptive *ad) {
+    return ad->cap * (long)sizeof(double) * (1 + 2 * ad->hist_width);
+}
+
+static long ring_at(const Adaptive *ad, long i) { return (ad->head + i) % ad->cap; }
+
+static int ring_push(Adaptive *ad, double t, const double *X, const double *F, const Net *net) {
+    if (ad->count == ad->cap) {
+        long cap = ad->cap ? 2 * ad->cap : 64, w = ad->hist_width;
+        double *ht = malloc(sizeof(double) * cap), *hz = malloc(sizeof(double) * (cap * w + 1)),
+               *hf = malloc(sizeof(double) * (cap * w + 1));
+        if (!ht || !hz || !hf) {
+            free(ht); free(hz); free(hf);
+            return NO_MEMORY;
+        }
+        for (long i = 0; i < ad->count; i++) {
+            long p = ring_at(ad, i);
+            ht[i] = ad->ht[p];
+            memcpy(hz + i * w, ad->hz + p * w, sizeof(double) * w);
+            memcpy(hf + i * w, ad->hf + p * w, sizeof(double) * w);
+        }
+        free(ad->ht); free(ad->hz); free(ad->hf);
+        ad->ht = ht, ad->hz = hz, ad->hf = hf, ad->cap = cap, ad->head = 0;
+    }
+    long p = ring_at(ad, ad->count++);
+    ad->ht[p] = t;
+    for (long s = 0; s < ad->n_hist; s++) {
+        long off = net->z_off[ad->hist_row[s]];
+        for (long k = 0; k < ad->hist_nz[s]; k++) {
+            ad->hz[p * ad->hist_width + ad->hist_off[s] + k] = X[off + k];
+            ad->hf[p * ad->hist_width + ad->hist_off[s] + k] = F[off + k];
+        }
+    }
+    return OK;
+}
+
+/* Drop the points before t - d_max, keeping one at or before it: every query from time t on is after it. */
+static void ring_trim(Adaptive *ad, double t) {
+    while (ad->count >= 2 && ad->ht[ring_at(ad, 1)] <= t - ad->d_max) {
+        ad->head = (ad->head + 1) % ad->cap;
+        ad->count--;
+    }
+}
+
+/* cubic Hermite weights at s in [0, 1] of (y_a, h f_a, y_b, h f_b) */
+static void hermite_weights(double s, double *w) {
+    double r = 1.0 - s;
+    w[0] = (1.0 + 2.0 * s) * r * r;
+    w[1] = s * r * r;
+    w[2] = s * s * (3.0 - 2.0 * s);
+    w[3] = -s * s * r;
+}
+
+/* the plant state of hist slot `slot` at tau (0 <= tau <= the last point) into z */
+static void history_state(const Adaptive *ad, long slot, double tau, double *z) {
+    long lo = 0, hi = ad->count - 1;  /* the interval [lo, lo + 1] holding tau */
+    while (hi - lo > 1) {
+        long mid = (lo + hi) / 2;
+        if (ad->ht[ring_at(ad, mid)] <= tau) lo = mid; else hi = mid;
+    }
+    long a = ring_at(ad, lo), b = ring_at(ad, lo + 1 < ad->count ? lo + 1 : lo);
+    double ta = ad->ht[a], dt = ad->ht[b] - ta, w[4];
+    const long off = ad->hist_off[slot], nz = ad->hist_nz[slot], W = ad->hist_width;
+    if (dt <= 0.0) {
+        for (long k = 0; k < nz; k++) z[k] = ad->hz[a * W + off + k];
+        return;
+    }
+    hermite_weights((tau - ta) / dt, w);
+    for (long k = 0; k < nz; k++)
+        z[k] = ((w[0] * ad->hz[a * W + off + k] + w[1] * dt * ad->hf[a * W + off + k])
+                + w[2] * ad->hz[b * W + off + k]) + w[3] * dt * ad->hf[b * W + off + k];
+}
+
+/* What every link delivers at time t: the f-taps rebuilt from the history, T = 0 links the current packet. */
+static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
+    const long n = net->n, size = 5 * n;
+    for (long q = 0; q < ad->n_xtap; q++) {
+        double tau = t - ad->xtap_delay[q];
+        long row = ad->xtap_row[q];
+        double *b = ad->xtap_buf + q * ad->xw;
+        if (tau < 0.0) {  /* P(0) */
+            for (long k = 0; k < 4 * n; k++) b[ad->x_xpart + k] = ad->p0[row * size + k];
+            continue;
+        }
+        const Kind *K = &KINDS[net->kind[row]];
+        history_state(ad, ad->row_hist[row], tau, b + ad->x_z);
+        K->own(b + ad->x_z, net->prm + net->prm_off[row], b + ad->x_x, b + ad->x_w, b + ad->x_terms, b + ad->x_sh);
+        if (!all_finite(b + ad->x_x, 4 * n) || !all_finite(b + ad->x_w, K->m))
+            return fail(info, NONFINITE_SIGNALS, t, row);
+        for (long k = 0; k < 2 * n; k++) b[ad->x_xpart + k] = b[ad->x_x + k];
+        for (long k = 0; k < 2 * n; k++) b[ad->x_xpart + 2 * n + k] = b[ad->x_terms + k];
+    }
+    for (long f = 0; f < ad->n_ftap; f++) {
+        long row = ad->ftap_row[f];
+        double *p = ad->ftap_buf + f * (13 * n), *R = p + 5 * n, *e = p + 9 * n;
+        if (t - ad->ftap_delay[f] < 0.0) {
+            for (long k = 0; k < size; k++) p[k] = ad->p0[row * size + k];
+            continue;
+        }
+        const double *own = ad->xtap_buf + ad->ftap_xtap[f] * ad->xw;
+        for (long k = 0; k < 4 * n; k++) p[k] = own[ad->x_xpart + k];
+        for (long k = 0; k < 4 * n; k++) R[k] = 0.0;
+        for (long q = ad->ftap_in_ptr[f]; q < ad->ftap_in_ptr[f + 1]; q++) {
+            const double *x = ad->xtap_buf + ad->ftap_in_xtap[q] * ad->xw + ad->x_xpart;
+            double a = ad->ftap_in_weight[q];
+            for (long k = 0; k < 4 * n; k++) R[k] += a * x[k];
+        }
+        if (!all_finite(R, 4 * n)) return fail(info, NONFINITE_SIGNALS, t, row);
+        const Kind *K = &KINDS[net->kind[row]];
+        const double *g = net->prm + net->prm_off[row] + 2 * K->np;
+        K->slide(own + ad->x_x, own + ad->x_terms, R, g, p + 4 * n, e);
+    }
+    for (long l = 0; l < net->L; l++) {
+        long f = ad->link_ftap[l];
+        net->dl[l] = f < 0 ? net->work + net->link_sender[l] * net->ws + net->w_packet : ad->ftap_buf + f * (13 * n);
+    }
+    return OK;
+}
+
+static int evaluate_at(Net *net, Adaptive *ad, double t, const double *X, double *xdot, double *info) {
+    ad->evaluations++;
+    int code = deliver_history(net, ad, t, info);
+    return code != OK ? code : evaluate(net, t, X, xdot, info);
+}
+
+static void write_sample(const Net *net, Adaptive *ad, double t, const double *X, double *t_out, double *y_out,
+                         long n_out, double *x_out, long *progress) {
+    long r = progress[1];
+    t_out[r] = t;
+    sample(net, y_out + r * n_out);
+    for (long k = 0; k < net->n_state; k++) x_out[r * net->n_state + k] = X[k];
+    progress[1] = r + 1;
+    ad->sample_next++;
+}
+
+/* The t = 0 evaluation (every link delivering the current packet): P(0), the first history point,
+ * the first sample and the first stage of the first step. */
+int afsmc_adaptive_start(Net *net, Adaptive *ad, const double *X, double *t_out, double *y_out, long n_out,
+                         double *x_out, long *progress, double *info) {
+    const long size = 5 * net->n;
+    deliver(net, 0, 0, 1);
+    ad->evaluations++;
+    int code = evaluate(net, 0.0, X, ad->K, info);
+    if (code != OK) return code;
+    for (long i = 0; i < net->N; i++)
+        for (long k = 0; k < size; k++) ad->p0[i * size + k] = net->work[i * net->ws + net->w_packet + k];
+    if ((code = ring_push(ad, 0.0, X, ad->K, net)) != OK) return code;
+    ad->t = 0.0;
+    write_sample(net, ad, 0.0, X, t_out, y_out, n_out, x_out, progress);
+    return OK;
+}
+
+/* Accepted steps from ad->t until t >= t_stop or the last breakpoint (t_final), X updated in place;
+ * the samples passed on the way are written (progress[1] counts them). Where a run stops does not
+ * change its steps: t_stop only says when to return. */
+int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop, double *t_out, double *y_out,
+                       long n_out, double *x_out, long *progress, double *info) {
+    const long S = net->n_state, M = ad->stages;
+    const double t_final = ad->bp[ad->n_bp - 1];
+    double *restrict K = ad->K, *restrict xn = ad->xn;
+    int code;
+    while (ad->t < t_stop && ad->t < t_final) {
+        const double t = ad->t, eps = 1e-12 * (t > 1.0 ? t : 1.0), h_min = 1e-10 * (t > 1.0 ? t : 1.0);
+        while (ad->bp_next < ad->n_bp && ad->bp[ad->bp_next] <= t + eps) ad->bp_next++;
+        double h = ad->h < ad->h_max ? ad->h : ad->h_max;
+        const double to_bp = ad->bp[ad->bp_next] - t;
+        if (h >= to_bp - eps) h = to_bp;
+        else if (h > 0.5 * to_bp) h = 0.5 * to_bp;  /* no sliver before a breakpoint */
+        const int lands = h == to_bp;
+        /* the stages 2 .. M (stage 1 is the last accepted one's last stage: FSAL) */
+        int failed = OK;
+        for (long j = 1; j < M && failed == OK; j++) {
+            const double *a = ad->A + j * M;
+            double *xs = j == M - 1 ? xn : ad->xq;
+            for (long k = 0; k < S; k++) {
+                double acc = 0.0;
+                for (long i = 0; i < j; i++) acc += a[i] * K[i * S + k];
+                xs[k] = X[k] + h * acc;
+            }
+            double tj = lands && j == M - 1 ? t + to_bp : t + ad->C[j] * h;
+            failed = evaluate_at(net, ad, tj, xs, K + j * S, info);
+        }
+        double err = 0.0;
+        long worst = 0;
+        if (failed == OK) {
+            for (long k = 0; k < S; k++) {
+                double e = 0.0;
+                for (long i = 0; i < M; i++) e += ad->E[i] * K[i * S + k];
+                double scale = ad->atol + ad->rtol * fmax(fabs(X[k]), fabs(xn[k]));
+                double r = fabs(h * e) / scale;
+                if (r != r) {  /* NaN: reject */
+                    err = r, worst = k;
+                    break;
+                }
+                if (r > err) err = r, worst = k;
+            }
+        }
+        if (failed != OK || !(err <= 1.0)) {
+            ad->rejected++;
+            ad->last_rejected = 1;
+            if (h <= h_min) {
+                if (failed != OK) return failed;
+                info[3] = (double)worst;  /* the state with the largest error */
+                return fail(info, STEP_UNDERFLOW, t, -1);
+            }
+            double fac = failed != OK || !isfinite(err) ? 0.25 : ad->safety * pow(err, -ad->exponent);
+            ad->h = h * (fac < ad->fac_min ? ad->fac_min : fac);
+            continue;
+        }
+        /* accepted */
+        const double t_new = lands ? t + to_bp : t + h;
+        if (lands) ad->bp_next++;
+        if ((code = ring_push(ad, t_new, xn, K + (M - 1) * S, net)) != OK) return code;
+        /* the samples in (t, t_new]: the Hermite state between the step's ends, evaluated there */
+        while (ad->sample_next < ad->n_samples && ad->t_samples[ad->sample_next] <= t_new + eps) {
+            double ts = ad->t_samples[ad->sample_next], w[4];
+            if (ts >= t_new - eps) {
+                for (long k = 0; k < S; k++) ad->xq[k] = xn[k];
+            } else {
+                hermite_weights((ts - t) / h, w);
+                for (long k = 0; k < S; k++)
+                    ad->xq[k] = ((w[0] * X[k] + w[1] * h * K[k]) + w[2] * xn[k]) + w[3] * h * K[(M - 1) * S + k];
+            }
+            if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info)) != OK) return code;
+            write_sample(net, ad, ts, ad->xq, t_out, y_out, n_out, x_out, progress);
+        }
+        ring_trim(ad, t_new);  /* after the samples, which look back from times before t_new */
+        for (long k = 0; k < S; k++) X[k] = xn[k];
+        for (long k = 0; k < S; k++) K[k] = K[(M - 1) * S + k];
+        ad->t = t_new;
+        ad->accepted++;
+        double fac = err == 0.0 ? ad->fac_max : ad->safety * pow(err, -ad->exponent);
+        if (fac > ad->fac_max) fac = ad->fac_max;
+        if (ad->last_rejected && fac > 1.0) fac = 1.0;
+        if (fac < ad->fac_min) fac = ad->fac_min;
+        if (!lands || fac * h > ad->h) ad->h = h * fac;  /* a step cut short by a breakpoint keeps the proposal */
+        ad->last_rejected = 0;
+        progress[0] = ad->accepted;
+        if (diverged(net, X)) return fail(info, BAD_STATE, t_new, -1);
     }
     return OK;
 }

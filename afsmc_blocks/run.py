@@ -7,7 +7,7 @@ The run folder holds ``trajectories.csv`` (``t`` and one column per signal,
 ``metrics.json``::
 
     {"scenario": str, "controller": str, "engine": str, "backend": "numpy" | "c" | null,
-     "diverged": bool, "error": str | null,
+     "method": "rk4" | "bs23" | "dopri5", "diverged": bool, "error": str | null,
      "agents": {"<i>": {"role": "leader" | "follower",
                         "channels": [{"rise_time": s, "t10": s, "t90": s, "overshoot_pct": %,
                                       "undershoot_pct": %, "peak": value, "settling_time": s,
@@ -104,7 +104,7 @@ def metrics_document(scenario: Scenario, network: Network, metrics: dict | None,
         The flat engine's backend that ran (``numpy`` or ``c``).
     """
     doc = {"scenario": scenario.name, "controller": scenario.settings.variant, "engine": engine, "backend": backend,
-           "diverged": error is not None, "error": None if error is None else str(error),
+           "method": scenario.method, "diverged": error is not None, "error": None if error is None else str(error),
            "agents": {}, "sync": None, "timing": timing}
     if metrics is not None:
         for i, channels in metrics["agents"].items():
@@ -153,6 +153,11 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
     if engine == "flat":
         backend = resolve_backend(network, backend)
     kwargs = {} if engine == "blocks" else {"engine": engine, "backend": backend}
+    if scenario.method != "rk4":
+        if engine != "flat":
+            raise ValueError(f"method '{scenario.method}' is an adaptive method of the flat engine; this run uses "
+                             f"engine '{engine}' (add --engine flat, or --set simulation.method=rk4)")
+        kwargs.update(method=scenario.method, rtol=scenario.rtol, atol=scenario.atol)
     result = metrics = error = None
     try:
         if engine == "fmu":  # every agent a Co-Simulation FMU, stepped by afsmc_blocks.fmi's master

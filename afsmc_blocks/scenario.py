@@ -44,6 +44,7 @@ import numpy as np
 
 from .controllers import ADAPTIVE_SIGNS, PHI_MODES, VARIANTS, ControllerSettings, afsmc_controller
 from .errors import AFSMCError, SingularPhiError
+from .flat import METHODS
 from .fuzzy import gaussian_basis
 from .graph import CommunicationGraph, graph_from_arrays, named_graph
 from .network import AgentSpec, Network, build_network
@@ -69,7 +70,8 @@ SCHEMA: dict[str, Any] = {
     "controller": {"variant": "proposed", "c1": 3.0, "c2": 6.0, "c3": 3.0, "c": 3.0, "gamma": 1.0,
                    "gamma_f": 1.0, "eta": 1.0, "phi_mode": "model", "adaptive_sign": "spec",
                    "fuzzy": {"scale": 1.0, "centres": None, "sigma": None}},
-    "simulation": {"horizon": 15.0, "dt": 1e-3, "output_step": 0.01, "engine": "auto"},
+    "simulation": {"horizon": 15.0, "dt": 1e-3, "output_step": 0.01, "engine": "auto", "method": "rk4",
+                   "rtol": None, "atol": None},
 }
 _AGENT_KEYS = ("initial", "parameters", "model_parameters")
 _LINK_KEYS = ("from", "to", "T")
@@ -103,6 +105,10 @@ class Scenario:
     horizon, dt, output_step : float
     engine : str
         ``auto``, ``blocks``, ``flat`` or ``fmu``.
+    method : str
+        ``rk4`` (fixed step ``dt``), or the flat engine's adaptive ``bs23`` or ``dopri5``.
+    rtol, atol : float or None
+        Tolerances of an adaptive method (None: its defaults).
     generated : bool
         True when the agents come from ``[generate]``.
     description : str
@@ -124,6 +130,9 @@ class Scenario:
     engine: str
     generated: bool
     description: str = ""
+    method: str = "rk4"
+    rtol: float | None = None
+    atol: float | None = None
 
     @property
     def n_agents(self) -> int:
@@ -131,9 +140,9 @@ class Scenario:
         return len(self.agents)
 
     def resolved_engine(self) -> str:
-        """``blocks`` or ``flat`` (``auto``: flat for more than 10 agents)."""
+        """``blocks`` or ``flat`` (``auto``: flat for more than 10 agents or an adaptive method)."""
         if self.engine == "auto":
-            return "flat" if self.n_agents > 10 else "blocks"
+            return "flat" if self.n_agents > 10 or self.method != "rk4" else "blocks"
         return self.engine
 
     def build(self) -> Network:
@@ -384,10 +393,25 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     if output_step < dt:
         raise _fail(source, "simulation.output_step", f"must be >= dt ({dt}), got {output_step}")
     engine = _choice(source, "simulation.engine", sim["engine"], ENGINES)
+    method = _choice(source, "simulation.method", sim["method"], METHODS)
+    tolerances = {}
+    for key in ("rtol", "atol"):
+        if sim[key] is None:
+            tolerances[key] = None
+        elif method == "rk4":
+            raise _fail(source, f"simulation.{key}", "sets the error control of an adaptive method; method 'rk4' "
+                                                     "takes the fixed step dt (set simulation.method = \"bs23\" or "
+                                                     "\"dopri5\", or remove it)")
+        else:
+            tolerances[key] = _number(source, f"simulation.{key}", sim[key], positive=True)
+    if method != "rk4" and engine in ("blocks", "fmu"):
+        raise _fail(source, "simulation.method", f"'{method}' is an adaptive method of the flat engine; engine "
+                                                 f"'{engine}' steps with a fixed dt (set engine = \"flat\" or "
+                                                 "\"auto\", or method = \"rk4\")")
     return Scenario(name=raw["name"], source=source, plant=plant.name, parameters=shared_true,
                     model_parameters=shared_model, agents=agents, graph=graph, delay=delay, settings=settings,
                     reference=reference, horizon=horizon, dt=dt, output_step=output_step, engine=engine,
-                    generated=generated, description=raw["description"])
+                    generated=generated, description=raw["description"], method=method, **tolerances)
 
 
 def _parse_value(text: str):

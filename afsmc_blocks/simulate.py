@@ -221,6 +221,13 @@ class SimulationResult:
         Memory held by the exact-delay history (bounded by the longest delay, not the horizon).
     backend : str or None
         The flat engine's backend that ran (``numpy`` or ``c``); None for the block engine.
+    method : str
+        The integration method: ``rk4`` (fixed step), or an adaptive pair of the flat engine
+        (``bs23``, ``dopri5``; then :attr:`step` is the mean accepted step).
+    steps : int
+        Steps taken (accepted steps for an adaptive method).
+    rejected_steps : int
+        Steps an adaptive method tried and rejected (0 for ``rk4``).
     """
 
     t: np.ndarray
@@ -233,6 +240,9 @@ class SimulationResult:
     rhs_evaluations: int = 0
     history_bytes: int = 0
     backend: str | None = None
+    method: str = "rk4"
+    steps: int = 0
+    rejected_steps: int = 0
     _index: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
@@ -291,7 +301,8 @@ def _network_parts(model):
 
 def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: float | None = None,
              progress: bool = False, consistent_start: bool | None = None,
-             engine: str = "blocks", backend: str = "auto") -> SimulationResult:
+             engine: str = "blocks", backend: str = "auto", method: str = "rk4", rtol: float | None = None,
+             atol: float | None = None) -> SimulationResult:
     """Simulate a diagram with exact transport delays.
 
     Parameters
@@ -323,6 +334,11 @@ def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: f
         whole integration in C generated from the symbolic definitions, ``numpy`` in numpy;
         ``auto`` uses C when gcc is installed and the network has exact links. The block
         engine takes only ``auto``.
+    method : {"rk4", "bs23", "dopri5"}, default "rk4"
+        ``rk4``: the fixed step of both engines. ``bs23`` and ``dopri5``: the flat engine's
+        error-controlled steps (C backend; see :func:`afsmc_blocks.flat.simulate_flat`).
+    rtol, atol : float, optional
+        Tolerances of an adaptive method.
 
     Returns
     -------
@@ -346,6 +362,9 @@ def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: f
     if engine == "blocks" and backend != "auto":
         raise ValueError(f"backend='{backend}' selects how the flat engine runs; the block engine has no backends "
                          "(use engine='flat', or leave backend='auto')")
+    if engine == "blocks" and (method != "rk4" or rtol is not None or atol is not None):
+        raise ValueError(f"method='{method}' (and rtol, atol) select the flat engine's adaptive steps; the block "
+                         "engine integrates with method='rk4' (use engine='flat')")
     if engine == "flat":
         from .flat import simulate_flat
         from .network import Network
@@ -354,7 +373,7 @@ def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: f
             raise TypeError("engine='flat' compiles a Network from build_network (its plants, controllers and "
                             f"graph); got {type(model).__name__}. Run a bare diagram with engine='blocks'")
         return simulate_flat(model, t_final, dt=dt, x0=x0, output_step=output_step, progress=progress,
-                             consistent_start=consistent_start, backend=backend)
+                             consistent_start=consistent_start, backend=backend, method=method, rtol=rtol, atol=atol)
     system, default_x0 = _network_parts(model)
     if system.ninputs:
         raise ValueError(f"diagram '{system.name}' has {system.ninputs} external inputs; "
@@ -491,6 +510,7 @@ class _RK4Run:
         **extra
             Further fields of :class:`SimulationResult`.
         """
+        extra.setdefault("steps", self.evaluations // 4)  # RK4: four evaluations a step (plus the start)
         return SimulationResult(t=np.asarray(self.times), outputs=np.asarray(self.outputs),
                                 states=np.asarray(self.states),
                                 output_labels=list(system.output_labels), state_labels=list(system.state_labels),

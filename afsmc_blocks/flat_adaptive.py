@@ -1,0 +1,448 @@
+"""Adaptive steps for the flat engine: embedded Runge-Kutta pairs with a Hermite delay history, in C.
+
+``simulate_flat(network, t_final, method="dopri5")`` (or ``"bs23"``) integrates the same network
+as the fixed-step ``method="rk4"``, with the step chosen by error control instead of a fixed
+``dt``. It runs on the C backend (:mod:`afsmc_blocks.flat_compiled`), whose generated kernel it
+shares; the loop is ``afsmc_adaptive_run`` in ``flat_engine.c``.
+
+**Methods.** ``bs23``: Bogacki–Shampine 3(2), three new evaluations per step (the method of
+jitcdde); ``dopri5``: Dormand–Prince 5(4), six. Both are FSAL (the last stage of a step is the
+first of the next). The local error estimate of the lower-order solution is held to
+``atol + rtol * |x|`` in every state (max norm); the step grows by at most 5× and shrinks by at
+most 5× per step (0.9 safety), and a rejected step does not let the next one grow.
+
+**Delays** (SPEC §10). A link of delay ``T > 0`` delivers at time ``t`` its sender's packet at
+``tau = t - T``. The packet is rebuilt from the *cubic Hermite interpolant of the sender's plant
+state* (the accepted states and their derivatives); its ``s`` part needs what the sender received
+at ``tau``, so the plant states of the sender's in-neighbours are interpolated at ``tau - T_jk``
+too (``s`` depends on x-parts only, so two levels suffice). Before ``t = 0`` every packet is
+``P(0)``, kept apart from the interpolant. ``T = 0`` links deliver the current packet, exchanged
+in two phases as in the fixed-step engine. Unlike ``rk4``, the delays need no common step.
+
+**Steps** end on the *breakpoints* where the derivatives kink (sums of up to three link delays)
+and on ``t_final``, and are never longer than the shortest positive delay, so that every past time
+asked for is already integrated. The history keeps the accepted points back to the longest
+two-level delay: its memory is set by the delays and the step, not by the horizon.
+
+**Samples** lie on the grid of ``output_step`` (default ``dt``). Each is the Hermite state
+between the ends of the step that contains it, with its outputs from one more evaluation at that
+time, so that outputs and states agree exactly as in the fixed-step run.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .errors import CompiledBackendError, SimulationDivergedError
+from .flat_compiled import _LONG, _P_DOUBLE, _P_LONG, CompiledRun, chunk_planner
+
+if TYPE_CHECKING:
+    from .flat import _FlatNetwork
+    from .simulate import SimulationResult
+
+__all__ = ["EmbeddedPair", "PAIRS", "ADAPTIVE_METHODS", "DEFAULT_RTOL", "DEFAULT_ATOL", "breakpoints",
+           "AdaptiveRun", "run_adaptive", "sample_grid"]
+
+#: Default tolerances of the adaptive methods: positions within ~1e-8 of the fixed-step reference on the paper's
+#: networks (see docs/performance.md).
+DEFAULT_RTOL = 1e-7
+DEFAULT_ATOL = 1e-9
+
+
+@dataclass(frozen=True)
+class EmbeddedPair:
+    """An explicit embedded Runge–Kutta pair whose last stage is evaluated at the new state (FSAL).
+
+    Attributes
+    ----------
+    name : str
+    order : int
+        Order of the solution that is kept.
+    error_order : int
+        Order of the embedded solution that estimates the error.
+    c : tuple of Fraction
+        Stage times (fractions of the step).
+    a : tuple of tuple of Fraction
+        The lower-triangular stage matrix; its last row equals ``b`` (FSAL).
+    b, b_hat : tuple of Fraction
+        Weights of the kept and of the embedded solution.
+    """
+
+    name: str
+    order: int
+    error_order: int
+    c: tuple
+    a: tuple
+    b: tuple
+    b_hat: tuple
+
+    def __post_init__(self):
+        stages = len(self.c)
+        if not (len(self.a) == len(self.b) == len(self.b_hat) == stages and all(len(r) == stages for r in self.a)):
+            raise ValueError(f"tableau '{self.name}': c, a, b and b_hat disagree on the number of stages")
+        if tuple(self.a[-1]) != tuple(self.b) or self.c[-1] != 1:
+            raise ValueError(f"tableau '{self.name}' is not FSAL: its last row of a must be b, at c = 1")
+        for k, row in enumerate(self.a):
+            if any(row[k:]) or sum(row) != self.c[k]:
+                raise ValueError(f"tableau '{self.name}': row {k} of a must be explicit and sum to c[{k}]")
+        if sum(self.b) != 1 or sum(self.b_hat) != 1:
+            raise ValueError(f"tableau '{self.name}': the weights must sum to 1")
+
+    @property
+    def stages(self) -> int:
+        """Number of stages (one fewer new evaluations per step, by FSAL)."""
+        return len(self.c)
+
+    @property
+    def exponent(self) -> float:
+        """Exponent of the step-size controller: ``1 / (min(order, error_order) + 1)``."""
+        return 1.0 / (min(self.order, self.error_order) + 1)
+
+    def arrays(self) -> dict:
+        """``A`` (row-major), ``B``, ``E = b - b_hat`` and ``C`` as float arrays."""
+        return {"A": np.array(self.a, dtype=float).ravel(), "B": np.array(self.b, dtype=float),
+                "E": np.array([float(b - e) for b, e in zip(self.b, self.b_hat)]), "C": np.array(self.c, dtype=float)}
+
+
+def _fractions(*rows) -> tuple:
+    return tuple(tuple(Fraction(v) for v in row) for row in rows)
+
+
+_F = Fraction
+#: The adaptive methods by name.
+PAIRS: dict[str, EmbeddedPair] = {
+    "bs23": EmbeddedPair(
+        "bs23", 3, 2, c=(_F(0), _F(1, 2), _F(3, 4), _F(1)),
+        a=_fractions((0, 0, 0, 0), (_F(1, 2), 0, 0, 0), (0, _F(3, 4), 0, 0), (_F(2, 9), _F(1, 3), _F(4, 9), 0)),
+        b=(_F(2, 9), _F(1, 3), _F(4, 9), _F(0)), b_hat=(_F(7, 24), _F(1, 4), _F(1, 3), _F(1, 8))),
+    "dopri5": EmbeddedPair(
+        "dopri5", 5, 4, c=(_F(0), _F(1, 5), _F(3, 10), _F(4, 5), _F(8, 9), _F(1), _F(1)),
+        a=_fractions((0,) * 7, (_F(1, 5), 0, 0, 0, 0, 0, 0), (_F(3, 40), _F(9, 40), 0, 0, 0, 0, 0),
+                     (_F(44, 45), _F(-56, 15), _F(32, 9), 0, 0, 0, 0),
+                     (_F(19372, 6561), _F(-25360, 2187), _F(64448, 6561), _F(-212, 729), 0, 0, 0),
+                     (_F(9017, 3168), _F(-355, 33), _F(46732, 5247), _F(49, 176), _F(-5103, 18656), 0, 0),
+                     (_F(35, 384), 0, _F(500, 1113), _F(125, 192), _F(-2187, 6784), _F(11, 84), 0)),
+        b=(_F(35, 384), _F(0), _F(500, 1113), _F(125, 192), _F(-2187, 6784), _F(11, 84), _F(0)),
+        b_hat=(_F(5179, 57600), _F(0), _F(7571, 16695), _F(393, 640), _F(-92097, 339200), _F(187, 2100),
+               _F(1, 40))),
+}
+#: Names accepted by ``simulate_flat(method=...)`` besides the fixed-step ``"rk4"``.
+ADAPTIVE_METHODS = tuple(PAIRS)
+#: At most this many breakpoints are placed (sums of delays); later kinks are left to the error control.
+_MAX_BREAKPOINTS = 100_000
+
+
+def breakpoints(delays, t_final: float, depth: int = 3) -> np.ndarray:
+    """The times where the derivatives of an exact-delay network may kink, up to ``t_final``.
+
+    Sums of up to ``depth`` positive delays (with repetition), then ``t_final``: the constant
+    pre-history makes a kink at ``t = 0`` that every link passes on ``T`` later.
+
+    Parameters
+    ----------
+    delays : iterable of float
+        Link delays (zeros are ignored).
+    t_final : float
+        Horizon; always the last entry.
+    depth : int, default 3
+        Largest number of delays in a sum.
+
+    Returns
+    -------
+    ndarray
+        Ascending, unique (to 1e-12 relative), all in ``(0, t_final]``.
+
+    Examples
+    --------
+    >>> breakpoints([0.5, 0.5, 0.0], 2.0).tolist()
+    [0.5, 1.0, 1.5, 2.0]
+    """
+    positive = sorted({float(T) for T in delays if T > 0})
+    sums = {0.0}
+    for _ in range(depth):
+        sums |= {s + T for s in sums for T in positive if s + T < t_final}
+        if len(sums) > _MAX_BREAKPOINTS:
+            break
+    times = np.array(sorted(sums - {0.0}) + [float(t_final)])
+    keep = np.concatenate([[True], np.diff(times) > 1e-12 * max(1.0, float(t_final))])
+    times = times[keep]
+    times[-1] = float(t_final)
+    return times
+
+
+class _Adaptive(ctypes.Structure):
+    """The ``Adaptive`` structure of ``flat_engine.c``, field by field."""
+
+    _fields_ = [("stages", ctypes.c_long), *[(k, _P_DOUBLE) for k in ("A", "B", "E", "C")],
+                *[(k, ctypes.c_double) for k in ("exponent", "rtol", "atol", "h_max", "safety", "fac_min", "fac_max")],
+                ("n_hist", ctypes.c_long), ("hist_width", ctypes.c_long),
+                *[(k, _P_LONG) for k in ("hist_row", "hist_off", "hist_nz", "row_hist")],
+                ("d_max", ctypes.c_double),
+                ("n_xtap", ctypes.c_long), ("xw", ctypes.c_long), ("xtap_row", _P_LONG), ("xtap_delay", _P_DOUBLE),
+                ("xtap_buf", _P_DOUBLE),
+                *[(k, ctypes.c_long) for k in ("x_xpart", "x_x", "x_terms", "x_w", "x_sh", "x_z")],
+                ("n_ftap", ctypes.c_long),
+                *[(k, _P_LONG) for k in ("ftap_row", "ftap_xtap", "ftap_in_ptr", "ftap_in_xtap")],
+                *[(k, _P_DOUBLE) for k in ("ftap_delay", "ftap_in_weight", "ftap_buf")],
+                ("link_ftap", _P_LONG), ("p0", _P_DOUBLE),
+                *[(k, ctypes.c_long) for k in ("n_bp", "bp_next", "n_samples", "sample_next")],
+                *[(k, _P_DOUBLE) for k in ("bp", "t_samples")],
+                ("t", ctypes.c_double), ("h", ctypes.c_double), ("last_rejected", ctypes.c_int),
+                *[(k, _P_DOUBLE) for k in ("K", "xn", "xq", "dq")],
+                *[(k, ctypes.c_long) for k in ("accepted", "rejected", "evaluations", "cap", "head", "count")],
+                *[(k, _P_DOUBLE) for k in ("ht", "hz", "hf")]]
+
+
+@dataclass
+class _Taps:
+    """What the delayed links need from the past (see ``flat_engine.c``): x-taps (agent, delay) and f-taps
+    (sender, link delay), and the agents whose plant-state history is kept."""
+
+    xtap_row: np.ndarray
+    xtap_delay: np.ndarray
+    ftap_row: np.ndarray
+    ftap_delay: np.ndarray
+    ftap_xtap: np.ndarray
+    ftap_in_ptr: np.ndarray
+    ftap_in_xtap: np.ndarray
+    ftap_in_weight: np.ndarray
+    link_ftap: np.ndarray
+
+    @classmethod
+    def of(cls, sender: np.ndarray, receiver: np.ndarray, delay: np.ndarray, weight: np.ndarray) -> _Taps:
+        xtaps: dict = {}
+        ftaps: dict = {}
+        in_xtap, in_weight, in_ptr, own = [], [], [0], []
+        link_ftap = np.full(len(delay), -1, dtype=_LONG)
+
+        def xtap(row: int, D: float) -> int:
+            return xtaps.setdefault((row, D), len(xtaps))
+
+        for link in np.flatnonzero(delay > 0):
+            j, T = int(sender[link]), float(delay[link])
+            if (j, T) not in ftaps:
+                ftaps[(j, T)] = len(ftaps)
+                own.append(xtap(j, T))
+                for into_j in np.flatnonzero(receiver == j):  # what j received at t - T, in link order
+                    in_xtap.append(xtap(int(sender[into_j]), T + float(delay[into_j])))
+                    in_weight.append(float(weight[into_j]))
+                in_ptr.append(len(in_xtap))
+            link_ftap[link] = ftaps[(j, T)]
+        keys = list(xtaps)
+        return cls(np.array([r for r, _ in keys], dtype=_LONG), np.array([d for _, d in keys], dtype=float),
+                   np.array([r for r, _ in ftaps], dtype=_LONG), np.array([d for _, d in ftaps], dtype=float),
+                   np.array(own, dtype=_LONG), np.array(in_ptr, dtype=_LONG), np.array(in_xtap, dtype=_LONG),
+                   np.array(in_weight, dtype=float), link_ftap)
+
+
+class AdaptiveRun:
+    """A flattened network bound to a compiled kernel, integrated by an embedded pair.
+
+    Parameters
+    ----------
+    model : afsmc_blocks.flat._FlatNetwork
+        The flattened network (exact links).
+    method : {"bs23", "dopri5"}
+    rtol, atol : float
+        Tolerances of the local error.
+    first_step : float
+        Size of the first step tried.
+    max_step : float
+        Largest step (it is also capped at the shortest positive delay).
+    sample_times : ndarray
+        Ascending, from 0; the last one is the horizon.
+
+    Attributes
+    ----------
+    compiled : CompiledRun
+        The kernel and the network's layout (without the fixed-step ring).
+    """
+
+    def __init__(self, model: _FlatNetwork, method: str, *, rtol: float, atol: float, first_step: float,
+                 max_step: float, sample_times: np.ndarray):
+        pair = PAIRS[method]
+        t_final = float(sample_times[-1])
+        self.compiled = compiled = CompiledRun(model, first_step, 1, ring=False)
+        net, n, N, S = compiled.net, model.n, model.n_agents, len(model.state_labels)
+        taps = _Taps.of(model.sender, model.receiver, model.delay, model.weight)
+        self.taps = taps
+        plant_states = np.zeros(N, dtype=_LONG)
+        for g in model.groups:
+            plant_states[g.rows] = np.asarray(g.z.index).reshape(len(g.rows), -1).shape[1]
+        hist_row = np.unique(taps.xtap_row).astype(_LONG)
+        row_hist = np.full(N, -1, dtype=_LONG)
+        row_hist[hist_row] = np.arange(len(hist_row))
+        hist_nz = plant_states[hist_row].astype(_LONG)
+        hist_off = np.concatenate([[0], np.cumsum(hist_nz)[:-1]]).astype(_LONG) if len(hist_row) else hist_nz.copy()
+        measured, shared = net.w_terms - net.w_w, net.w_packet - net.w_sh
+        sizes = {"x_xpart": 4 * n, "x_x": 4 * n, "x_terms": 2 * n + 3 * n * n, "x_w": measured, "x_sh": shared,
+                 "x_z": int(plant_states.max(initial=0))}
+        offsets, xw = {}, 0
+        for name, size in sizes.items():
+            offsets[name], xw = xw, xw + size
+        positive = model.delay[model.delay > 0]
+        h_max = min(float(max_step), float(positive.min()) if len(positive) else math.inf, t_final)
+        self.arrays = {
+            **pair.arrays(), "hist_row": hist_row, "hist_off": hist_off, "hist_nz": hist_nz, "row_hist": row_hist,
+            "xtap_row": taps.xtap_row, "xtap_delay": taps.xtap_delay,
+            "xtap_buf": np.zeros((max(len(taps.xtap_row), 1), xw)), "ftap_row": taps.ftap_row,
+            "ftap_xtap": taps.ftap_xtap, "ftap_in_ptr": taps.ftap_in_ptr,
+            "ftap_in_xtap": taps.ftap_in_xtap if len(taps.ftap_in_xtap) else np.zeros(1, dtype=_LONG),
+            "ftap_delay": taps.ftap_delay,
+            "ftap_in_weight": taps.ftap_in_weight if len(taps.ftap_in_weight) else np.zeros(1),
+            "ftap_buf": np.zeros((max(len(taps.ftap_row), 1), 13 * n)), "link_ftap": taps.link_ftap,
+            "p0": np.zeros((N, 5 * n)), "bp": breakpoints(model.delay, t_final),
+            "t_samples": np.ascontiguousarray(sample_times, dtype=float), "K": np.zeros((pair.stages, S)),
+            "xn": np.zeros(S), "xq": np.zeros(S), "dq": np.zeros(S)}
+        for name in ("hist_row", "hist_off", "hist_nz", "row_hist", "xtap_row", "ftap_row", "ftap_xtap",
+                     "ftap_in_ptr", "ftap_in_xtap", "link_ftap"):
+            self.arrays[name] = np.ascontiguousarray(self.arrays[name], dtype=_LONG)
+        self.ad = _Adaptive(stages=pair.stages, exponent=pair.exponent, rtol=rtol, atol=atol, h_max=h_max,
+                            safety=0.9, fac_min=0.2, fac_max=5.0, n_hist=len(hist_row), hist_width=int(hist_nz.sum()),
+                            d_max=float(taps.xtap_delay.max(initial=0.0)), n_xtap=len(taps.xtap_row), xw=xw,
+                            n_ftap=len(taps.ftap_row), n_bp=len(self.arrays["bp"]), n_samples=len(sample_times),
+                            t=0.0, h=min(float(first_step), h_max), **offsets)
+        for name, values in self.arrays.items():
+            pointer = _P_LONG if values.dtype == _LONG else _P_DOUBLE
+            setattr(self.ad, name, values.ctypes.data_as(pointer))
+        self.library = compiled.kernel.library
+        self.t_out = np.zeros(len(sample_times))
+        self.y_out = np.zeros((len(sample_times), len(model.output_labels)))
+        self.x_out = np.zeros((len(sample_times), S))
+
+    def __del__(self):
+        library = getattr(self, "library", None)
+        if library is not None:
+            library.afsmc_adaptive_free(ctypes.byref(self.ad))
+
+    def _buffers(self) -> tuple:
+        compiled = self.compiled
+        return (self.t_out.ctypes.data_as(_P_DOUBLE), self.y_out.ctypes.data_as(_P_DOUBLE),
+                ctypes.c_long(self.y_out.shape[1]), self.x_out.ctypes.data_as(_P_DOUBLE),
+                compiled.progress.ctypes.data_as(_P_LONG), compiled.info.ctypes.data_as(_P_DOUBLE))
+
+    def _check(self, code: int, X: np.ndarray) -> None:
+        if code == 4:
+            # the step collapsed: most often the trial state left the model's domain or overflowed, which says more
+            model, t = self.compiled.model, float(self.compiled.info[1])
+            model.check(t, self.arrays["xn"])
+            k = int(self.compiled.info[3])
+            block = model.owners[k]
+            raise SimulationDivergedError(
+                t, getattr(model.network.blocks[block], "afsmc_agent", None),
+                f"the adaptive step fell below 1e-10 s (rtol = {self.ad.rtol:g}, atol = {self.ad.atol:g}) with the "
+                f"largest error in {model.state_labels[k]} = {X[k]:.6g}: the states are blowing up, a plant is at "
+                "the edge of its domain, or the network is too stiff for an explicit method")
+        if code == 5:
+            raise MemoryError("the adaptive delay history could not grow (out of memory)")
+        if code:
+            self.compiled._raise(code, X)
+
+    def start(self, X: np.ndarray) -> None:
+        """The t = 0 evaluation: ``P(0)``, the first history point and the first sample."""
+        self._check(self.library.afsmc_adaptive_start(ctypes.byref(self.compiled.net), ctypes.byref(self.ad),
+                                                      X.ctypes.data_as(_P_DOUBLE), *self._buffers()), X)
+
+    def advance(self, X: np.ndarray, t_stop: float) -> None:
+        """Accepted steps from :attr:`t` until ``t >= t_stop`` or the horizon (``X`` updated in place)."""
+        self._check(self.library.afsmc_adaptive_run(ctypes.byref(self.compiled.net), ctypes.byref(self.ad),
+                                                    X.ctypes.data_as(_P_DOUBLE), ctypes.c_double(t_stop),
+                                                    *self._buffers()), X)
+
+    @property
+    def t(self) -> float:
+        """The time reached."""
+        return float(self.ad.t)
+
+    @property
+    def samples(self) -> int:
+        """Samples written so far."""
+        return int(self.compiled.progress[1])
+
+    @property
+    def history_bytes(self) -> int:
+        """Memory of the delay history (the ring of accepted points)."""
+        return int(self.library.afsmc_adaptive_history_bytes(ctypes.byref(self.ad)))
+
+    @property
+    def counts(self) -> tuple[int, int, int]:
+        """Accepted steps, rejected steps and right-hand-side evaluations so far."""
+        return int(self.ad.accepted), int(self.ad.rejected), int(self.ad.evaluations)
+
+
+def sample_grid(t_final: float, spacing: float) -> np.ndarray:
+    """Sample times ``0, spacing, 2 spacing, ...`` below ``t_final``, then ``t_final``.
+
+    Parameters
+    ----------
+    t_final : float
+    spacing : float
+    """
+    count = max(1, math.ceil(t_final / spacing - 1e-9))
+    return np.concatenate([np.arange(count) * spacing, [float(t_final)]])
+
+
+def run_adaptive(model: _FlatNetwork, X: np.ndarray, t_final: float, *, method: str, rtol: float, atol: float,
+                 first_step: float, max_step: float | None, output_step: float | None,
+                 progress: bool) -> SimulationResult:
+    """:func:`~afsmc_blocks.flat.simulate_flat` with an adaptive ``method`` (exact links, C backend).
+
+    Parameters
+    ----------
+    model : afsmc_blocks.flat._FlatNetwork
+    X : ndarray
+        Initial state (updated in place to the final one).
+    t_final : float
+    method : {"bs23", "dopri5"}
+    rtol, atol : float
+    first_step : float
+        The first step tried (the caller's ``dt``).
+    max_step : float or None
+        Largest step (None: the shortest positive delay, or the horizon).
+    output_step : float or None
+        Spacing of the samples (None: ``first_step``).
+    progress : bool
+        Show a tqdm progress bar.
+
+    Returns
+    -------
+    SimulationResult
+        ``step`` is the mean accepted step; ``steps`` and ``rejected_steps`` count them.
+    """
+    from .simulate import _drive, _RK4Run
+
+    if model.pade_order is not None:
+        raise CompiledBackendError(f"method='{method}' integrates exact delays; a Padé network is integrated with "
+                                   "method='rk4'")
+    times = sample_grid(t_final, output_step if output_step is not None else first_step)
+    run = AdaptiveRun(model, method, rtol=rtol, atol=atol, first_step=first_step,
+                      max_step=math.inf if max_step is None else max_step, sample_times=times)
+    run.start(X)
+    tick = first_step  # the progress bar's unit: one `dt` of simulated time
+    ticks = max(1, math.ceil(t_final / tick - 1e-9))
+
+    class Position:
+        """The time the kernel has reached, in ticks (right even when Ctrl-C lands between two Python lines)."""
+
+        @property
+        def step(self) -> int:
+            return min(ticks, int(run.t / tick + 1e-9))
+
+        @step.setter
+        def step(self, value: int) -> None:
+            pass  # the kernel keeps it
+
+    _, interrupted = _drive(lambda n0, n1, _: run.advance(X, t_final if n1 >= ticks else n1 * tick),
+                            lambda: None, ticks, tick, progress=progress, chunk=chunk_planner(), position=Position())
+    k = run.samples
+    accepted, rejected, evaluations = run.counts
+    samples = _RK4Run(run.t_out[:k], run.y_out[:k], run.x_out[:k], interrupted, evaluations)
+    return samples.result(model, run.t / max(accepted, 1), rhs_evaluations=evaluations,
+                          history_bytes=run.history_bytes, backend="c", method=method, steps=accepted,
+                          rejected_steps=rejected)
