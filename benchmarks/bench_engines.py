@@ -23,7 +23,9 @@ phi, theta ~ U(-0.02, 0.02). Horizon 20 s, dt = 1e-3 (80 002 right-hand-side eva
 * **jitcdde** (optional ``bench`` extra) integrates the same network, written from the same symbolic
   definitions (plant: ``Plant.definition``; law: :func:`afsmc_blocks.symbolic.symbolic_law`), with its
   adaptive Bogacki-Shampine method (rtol = atol = 1e-8); its setup, C compilation and integration are
-  timed separately and its trajectories are compared with the C backend's.
+  timed separately and its trajectories are compared with the C backend's. The C backend then runs the
+  same kind of integration, its adaptive methods ``bs23`` (jitcdde's) and ``dopri5`` at jitcdde's
+  tolerance, so that the integration times compare like with like.
 
 CPU times (``time.process_time``) are the measure: the machine is shared, and wall times include
 waiting for a core.
@@ -379,6 +381,18 @@ def _row(n: int, plan: dict, jitcdde: bool) -> dict:
         row["jitcdde"] = jit = _run_jitcdde(network, flat)
         row["c_dt5ms_over_jitcdde_integration_cpu"] = row["c_dt5ms_cpu_s"] / jit["integrate_cpu_s"]
         row["c_over_jitcdde_integration_cpu"] = row["c_cpu_s"] / jit["integrate_cpu_s"]
+        # the same kind of integration as jitcdde: adaptive steps at its tolerance (C backend, kernel loaded)
+        positions = _positions(flat.state_labels)
+        for method in ("bs23", "dopri5"):
+            adaptive, _, cpu = measure(lambda m=method: simulate_flat(
+                network, HORIZON, output_step=OUTPUT_STEP, method=m, rtol=jit["tolerance"], atol=jit["tolerance"]))
+            row[f"c_{method}"] = {
+                "cpu_s": cpu, "steps": adaptive.steps, "rejected_steps": adaptive.rejected_steps,
+                "rhs_evaluations": adaptive.rhs_evaluations, "us_per_eval": 1e6 * cpu / adaptive.rhs_evaluations,
+                "history_bytes": adaptive.history_bytes,
+                "max_abs_position_diff_vs_rk4": _max_difference(adaptive, flat, positions),
+                "max_abs_state_diff_vs_rk4": _max_difference(adaptive, flat),
+                "over_jitcdde_integration_cpu": cpu / jit["integrate_cpu_s"]}
         row["jitcdde_over_c_end_to_end"] = jit["end_to_end_s"] / row["c_end_to_end_s"]
         print(f"  N = {n}: jitcdde compile {jit['compile_s']:.1f} s, integrate {jit['integrate_cpu_s']:.2f} s CPU",
               flush=True)
@@ -450,6 +464,20 @@ def _table(report: dict) -> str:
                          f"| {r['c_dt5ms_max_abs_diff_vs_dt1ms']:.1e} "
                          f"| {r['jitcdde']['max_abs_position_diff_vs_flat_c']:.1e} "
                          f"| {r['c_dt5ms_over_jitcdde_integration_cpu']:.2f}× |")
+    lines += ["", "| N | jitcdde integrate CPU s | jitcdde RHS evals | C bs23 CPU s | C bs23 RHS evals "
+              "| **C bs23 / jitcdde** | C dopri5 CPU s | C dopri5 RHS evals | **C dopri5 / jitcdde** "
+              "| max Δ position vs RK4: jitcdde, bs23, dopri5 | max Δ state vs RK4: bs23, dopri5 |",
+              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in report["rows"]:
+        if "c_bs23" in r:
+            j, b, d = r["jitcdde"], r["c_bs23"], r["c_dopri5"]
+            lines.append(f"| {r['N']} | {j['integrate_cpu_s']:.3f} | {j['rhs_evaluations']:,} | {b['cpu_s']:.3f} "
+                         f"| {b['rhs_evaluations']:,} | **{b['over_jitcdde_integration_cpu']:.2f}×** "
+                         f"| {d['cpu_s']:.3f} | {d['rhs_evaluations']:,} "
+                         f"| **{d['over_jitcdde_integration_cpu']:.2f}×** "
+                         f"| {j['max_abs_position_diff_vs_flat_c']:.1e}, {b['max_abs_position_diff_vs_rk4']:.1e}, "
+                         f"{d['max_abs_position_diff_vs_rk4']:.1e} "
+                         f"| {b['max_abs_state_diff_vs_rk4']:.1e}, {d['max_abs_state_diff_vs_rk4']:.1e} |")
     return "\n".join(lines)
 
 
