@@ -1,23 +1,14 @@
-"""Shared fixtures: the paper's networks simulated once per test session, and the FMU tests' small network."""
+"""Shared fixtures: the paper's networks simulated once per test session, and the FMU tests' small network
+(built by :func:`support.fmi_small_network`; helpers that test modules import live in support.py)."""
 
 import pytest
 
-from afsmc_blocks import graph, paper
+from afsmc_blocks import paper
 from afsmc_blocks.controllers import ControllerSettings
-from afsmc_blocks.network import AgentSpec, build_network
-from afsmc_blocks.plants import rip
 from afsmc_blocks.simulate import simulate
+from support import FMI_DT, FMI_HORIZON, FMI_OUT, fmi_small_network
 
 SYNC_HORIZON = 25.0  # SPEC §12: sweeps and the sign check use 25 s
-#: The FMU tests' native reference run: horizon, step (the FMUs' default rk4_step) and output spacing.
-FMI_HORIZON, FMI_DT, FMI_OUT = 1.6, 1e-3, 0.04
-
-
-def fmi_small_network(graph_=None, reference=(0.0,), settings=None):
-    """Three pendulums near upright, chain 1 -> 2 -> 3, T = 0.2 s (a mild transient)."""
-    agents = [AgentSpec(rip(), z) for z in ({"q1": 0.02, "q2": 0.01}, {"q1": -0.02, "q2": -0.01},
-                                            {"q1": 0.01, "q2": 0.02})]
-    return build_network(graph_ or graph.chain(3), agents, reference=list(reference), delay=0.2, settings=settings)
 
 
 @pytest.fixture(scope="session")

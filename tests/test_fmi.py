@@ -40,7 +40,7 @@ from afsmc_blocks.fmi.build import compile_binary, fmi_headers_dir, template_dir
 from afsmc_blocks.graph import graph_from_arrays
 from afsmc_blocks.plants import rip
 from afsmc_blocks.simulate import simulate
-from conftest import FMI_DT, FMI_HORIZON, FMI_OUT, fmi_small_network
+from support import FMI_DT, FMI_HORIZON, FMI_OUT, fmi_small_network
 
 HORIZON, DT, OUT = FMI_HORIZON, FMI_DT, FMI_OUT
 SCENARIO = Path(__file__).resolve().parents[1] / "diagrams" / "rip_paper.toml"
