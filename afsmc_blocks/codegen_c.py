@@ -5,17 +5,20 @@ the shortest representation that reads back as the same double, and symbols unde
 given to it (an array entry, a local variable). :func:`emit_stages` prints ordered stages of
 assignments ``symbol = expression``, each reduced by common-subexpression elimination
 (:func:`sympy.cse`), as C declarations; later stages and the caller refer to the assigned
-symbols by the names it registers.
+symbols by the names it registers. :func:`run_compiler` runs the C compiler on the generated file.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import time
 from collections.abc import Sequence
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
-__all__ = ["CPrinter", "emit_stages"]
+__all__ = ["CPrinter", "emit_stages", "run_compiler"]
 
 
 class CPrinter(C99CodePrinter):
@@ -79,3 +82,45 @@ def emit_stages(stages: Sequence[Sequence[tuple[sp.Symbol, sp.Expr]]], printer: 
             lines.append(f"{indent}const {ctype} {cname} = {printer.doprint(expr)};  /* {lhs} */")
             names[lhs] = cname
     return lines
+
+
+def run_compiler(command: Sequence[str], source: str | os.PathLike, output: str | os.PathLike,
+                 error_type: type[Exception], *, libraries: Sequence[str] = ("-lm",),
+                 shown_as: str | None = None) -> float:
+    """Compile one C file: run ``[*command, source, "-o", output, *libraries]``; return its wall time in seconds.
+
+    The compiler's output is captured; on failure its diagnostics (the last 4000 characters of its
+    standard error) go into the error raised. Finding the compiler is the caller's part (each names its
+    own remedy when it is missing), as is creating the folder of ``output``.
+
+    Parameters
+    ----------
+    command : sequence of str
+        The compiler, then its flags (``-I`` folders included): everything before the source file.
+    source : str or path-like
+        The compilation unit.
+    output : str or path-like
+        The file to write (``-o``).
+    error_type : type of Exception
+        What to raise when the compiler fails; called with the message alone.
+    libraries : sequence of str
+        Link flags, after the output (default ``-lm``).
+    shown_as : str, optional
+        How the message names the failed command (default: the whole command line, joined by spaces).
+
+    Returns
+    -------
+    float
+        Seconds the compiler ran.
+
+    Raises
+    ------
+    error_type
+        If the compiler exits with a non-zero status: ``"<shown_as> failed:\n<its diagnostics>"``.
+    """
+    cmd = [*command, os.fspath(source), "-o", os.fspath(output), *libraries]
+    start = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise error_type(f"{shown_as if shown_as is not None else ' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
+    return time.perf_counter() - start

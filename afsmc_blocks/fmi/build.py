@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import os
 import shutil
-import subprocess
 import tempfile
-import time
 import zipfile
 from pathlib import Path
 
+from ..codegen_c import run_compiler
 from .errors import FMUBuildError
 
 __all__ = ["template_dir", "fmi_headers_dir", "compile_binary", "zip_directory", "PLATFORM", "PLATFORMS",
@@ -114,13 +113,8 @@ def compile_binary(source: Path, output: Path, include_dirs, *, compiler: str | 
     if shutil.which(cc) is None:
         raise FMUBuildError(f"C compiler '{cc}' not found; install gcc (apt-get install gcc) or set CC")
     output.parent.mkdir(parents=True, exist_ok=True)
-    cmd = [cc, "-std=c99", optimisation, "-fPIC", "-shared", "-fvisibility=hidden", "-Wl,-z,defs",
-           *[f"-I{d}" for d in include_dirs], str(source), "-o", str(output), "-lm"]
-    t0 = time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise FMUBuildError(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
-    return time.perf_counter() - t0
+    flags = ["-std=c99", optimisation, "-fPIC", "-shared", "-fvisibility=hidden", "-Wl,-z,defs"]
+    return run_compiler([cc, *flags, *[f"-I{d}" for d in include_dirs]], source, output, FMUBuildError)
 
 
 def zip_directory(folder: Path, target: Path) -> Path:
