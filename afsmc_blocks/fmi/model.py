@@ -406,6 +406,21 @@ def _reference(plant: Plant, reference) -> list[float]:
     return ref
 
 
+def _law_model_start(plant: Plant, neighbours: Mapping[int, float], pinning: float, reference: Sequence[float],
+                     settings: ControllerSettings | None, *, with_plant: bool):
+    """The start of :func:`controller_model` and :func:`agent_model`: the settings (default ones for None), the
+    law for the checked reference, the parameter symbols (true, assumed), the check that symbols of different
+    roles differ (the plant's ``z`` and true parameters too when ``with_plant``) and an empty builder."""
+    settings = settings or ControllerSettings()
+    law = _law(plant, neighbours, pinning, _reference(plant, reference), settings)
+    p_true, p_model = _parameter_symbols(plant)
+    d = plant.definition
+    roles = (d.z, d.u, p_true, p_model, d.x, d.w) if with_plant else (d.x, d.w, d.u, p_model)
+    packet_symbols = [s for j in sorted(law.packets) for s in law.packets[j]]
+    _check_distinct(*roles, packet_symbols, [*law.theta, *law.xi], list(law.constants))
+    return settings, law, p_true, p_model, _Builder(plant)
+
+
 def plant_model(plant: Plant, *, parameters: Mapping[str, float] | None = None,
                 model_parameters: Mapping[str, float] | None = None, initial_state=None, name: str | None = None,
                 rk4_step: float = 1e-3) -> ExportModel:
@@ -477,14 +492,8 @@ def controller_model(plant: Plant, *, neighbours: Mapping[int, float], pinning: 
     -------
     ExportModel
     """
-    settings = settings or ControllerSettings()
-    ref = _reference(plant, reference)
+    settings, law, _, p_model, b = _law_model_start(plant, neighbours, pinning, reference, settings, with_plant=False)
     d, n = plant.definition, plant.n
-    law = _law(plant, neighbours, pinning, ref, settings)
-    _, p_model = _parameter_symbols(plant)
-    packet_symbols = [s for j in sorted(law.packets) for s in law.packets[j]]
-    _check_distinct(d.x, d.w, d.u, p_model, packet_symbols, [*law.theta, *law.xi], list(law.constants))
-    b = _Builder(plant)
     pm = plant.parameter_vector(model_parameters)
     b.parameters(pm, p_model, assumed=True)
     _law_parameters(b, law, plant, settings)
@@ -544,15 +553,9 @@ def agent_model(plant: Plant, *, neighbours: Mapping[int, float], pinning: float
     -------
     ExportModel
     """
-    settings = settings or ControllerSettings()
-    ref = _reference(plant, reference)
+    settings, law, p_true, p_model, b = _law_model_start(plant, neighbours, pinning, reference, settings,
+                                                         with_plant=True)
     d, n = plant.definition, plant.n
-    law = _law(plant, neighbours, pinning, ref, settings)
-    p_true, p_model = _parameter_symbols(plant)
-    packet_symbols = [s for j in sorted(law.packets) for s in law.packets[j]]
-    _check_distinct(d.z, d.u, p_true, p_model, d.x, d.w, packet_symbols, [*law.theta, *law.xi],
-                    list(law.constants))
-    b = _Builder(plant)
     b.parameters(plant.parameter_vector(parameters), p_true, assumed=False)
     assumed = model_parameters if model_parameters is not None else parameters
     b.parameters(plant.parameter_vector(assumed), p_model, assumed=True)
