@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -10,7 +11,7 @@ from .metrics import step_metrics, sync_metrics
 from .network import Network
 from .simulate import SimulationResult
 
-__all__ = ["network_metrics", "format_metrics_table", "plot_network"]
+__all__ = ["network_metrics", "format_metrics_table", "plot_network", "pyplot_for_files"]
 
 
 def network_metrics(network: Network, result: SimulationResult) -> dict:
@@ -69,6 +70,33 @@ def format_metrics_table(metrics: dict, channel_names=None) -> str:
     return "\n".join(lines)
 
 
+def pyplot_for_files(out_dir) -> tuple[ModuleType, Path]:
+    """``matplotlib.pyplot`` on the Agg backend (files only, no display), and the output folder, created.
+
+    matplotlib is imported here, when a plot is asked for, not when this module is.
+
+    Parameters
+    ----------
+    out_dir : path-like
+        Folder the plots go to (created if missing, with its parents).
+
+    Returns
+    -------
+    pyplot : module
+        ``matplotlib.pyplot``.
+    out : Path
+        ``out_dir``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return plt, out
+
+
 def plot_network(network: Network, result: SimulationResult, out_dir, title: str = "",
                  channel_names=None) -> list[Path]:
     """Consensus variables of every agent (one panel per channel) and E(t) on a log axis.
@@ -89,13 +117,7 @@ def plot_network(network: Network, result: SimulationResult, out_dir, title: str
     list of Path
         The files written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    plt, out = pyplot_for_files(out_dir)
     n = len(network.reference)
     fig, axes = plt.subplots(n, 1, figsize=(7, 2.8 * n), sharex=True, squeeze=False)
     for k in range(n):

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..report import pyplot_for_files
 from .spec import SweepSpec
 
 __all__ = ["plot_sweep"]
@@ -67,14 +68,9 @@ def plot_sweep(spec: SweepSpec, rows: list[dict], out_dir, metrics=None) -> list
     list of Path
         The files written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt, out = pyplot_for_files(out_dir)
     from matplotlib.colors import LogNorm
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     paths = []
     for metric in metrics or spec.plots:
         label = _LABELS.get(metric, metric)
