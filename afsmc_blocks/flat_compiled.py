@@ -47,7 +47,6 @@ import ctypes
 import hashlib
 import os
 import shutil
-import subprocess
 import tempfile
 import time
 from collections.abc import Callable, Sequence
@@ -58,7 +57,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import sympy as sp
 
-from .codegen_c import CPrinter, emit_stages
+from .codegen_c import CPrinter, emit_stages, run_compiler
 from .controllers import AFSMCLaw, ControllerSettings, non_finite_signals, singular_phi
 from .errors import CompiledBackendError
 from .plants.base import Plant
@@ -451,11 +450,8 @@ def compile_kernel(source: str, *, generate_seconds: float = 0.0) -> CompiledKer
         fd, partial = tempfile.mkstemp(suffix=".so.part", dir=folder)
         os.close(fd)
         try:
-            start = time.perf_counter()
-            proc = subprocess.run([*command, c_partial, "-o", partial, "-lm"], capture_output=True, text=True)
-            seconds = time.perf_counter() - start
-            if proc.returncode != 0:
-                raise CompiledBackendError(f"{' '.join(command)} {c_partial} failed:\n{proc.stderr[-4000:]}")
+            seconds = run_compiler(command, c_partial, partial, CompiledBackendError,
+                                   shown_as=f"{' '.join(command)} {c_partial}")
             os.replace(c_partial, path.with_suffix(".c"))  # kept next to the library, for reading
             os.replace(partial, path)
         finally:
