@@ -20,6 +20,11 @@ The exact-delay history is one ring of ``m_max + 1`` steps. It holds the four st
 every agent that sends over a delayed link, so its memory is set by the longest delay, not by
 the horizon.
 
+``method="bs23"`` or ``"dopri5"`` integrates with error-controlled steps instead
+(:mod:`afsmc_blocks.flat_adaptive`, C backend only): the delayed packets are rebuilt from the
+senders' plant states interpolated by the method's dense output, and the delays need no common
+step. ``rk4`` stays the default: it is the block engine's semantics.
+
 :func:`flat_system` builds the same network as one ``ct.NonlinearIOSystem``, with Padé links as
 states, so every python-control tool (``input_output_response``, ``linearize``, ...) works on it.
 """
@@ -403,7 +408,7 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
     method : {"rk4", "bs23", "dopri5"}, default "rk4"
         ``rk4``: classical RK4 on a fixed step with the stage-exact delay ring (the block
         engine's semantics, to rounding). ``bs23`` (Bogacki–Shampine 3(2)) and ``dopri5``
-        (Dormand–Prince 5(4)): error-controlled steps with a cubic Hermite delay history, on
+        (Dormand–Prince 5(4)): error-controlled steps with a delay history from their dense output, on
         the C backend only; the delays need no common step (:mod:`afsmc_blocks.flat_adaptive`).
     rtol, atol : float, optional
         Tolerances of an adaptive method's local error, ``atol + rtol * |x|`` per state

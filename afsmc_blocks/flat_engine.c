@@ -276,15 +276,16 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
  * FSAL, the tableau from flat_compiled.py) and error control, for simulate_flat(method=...).
  *
  * The delay history is the accepted steps of the plant states of the agents whose past is needed,
- * with their derivatives: a link of delay T > 0 delivers at time t the packet of its sender at
- * tau = t - T, rebuilt from the cubic Hermite interpolant of the sender's plant state at tau (SPEC §10);
- * the packet's s part needs what the sender received at tau, so its in-neighbours' plant states at
- * tau - T_jk are interpolated too (s depends on the x-parts only: two levels, never more). Before
- * t = 0 the packet is P(0) (the t = 0 packets of the start), kept apart from the interpolant so that
- * the kink at t = 0 is not smeared. Steps end on the breakpoints (sums of delays, where the
- * derivatives kink, and t_final) and never exceed the shortest positive delay, so every time the
- * history is asked for is already integrated. The history keeps the points back to the longest
- * two-level delay, in a ring this file allocates and grows (afsmc_adaptive_free releases it).
+ * each with its method's dense output: a link of delay T > 0 delivers at time t the packet of its
+ * sender at tau = t - T, rebuilt from the sender's plant state interpolated at tau (SPEC §10: cubic
+ * Hermite for bs23, Dormand-Prince's quartic for dopri5); the packet's s part needs what the sender
+ * received at tau, so its in-neighbours' plant states at tau - T_jk are interpolated too (s depends
+ * on the x-parts only: two levels, never more). Up to t = 0 the packet is P(0) (the t = 0 packets of
+ * the start), kept apart from the interpolant so that the kink at t = 0 is not smeared. Steps end on
+ * the breakpoints (sums of delays, where the derivatives kink, and t_final) and never exceed the
+ * shortest positive delay, so every time the history is asked for is already integrated. The
+ * history keeps the steps back to the longest two-level delay, in a ring this file allocates and
+ * grows (afsmc_adaptive_free releases it).
  *
  * An x-tap is one (agent, delay D > 0): the agent's own terms at t - D. An f-tap is one (sender,
  * link delay T > 0): the whole packet at t - T, from its x-tap (sender, T) and the x-taps
@@ -294,7 +295,9 @@ typedef struct {
     /* the method */
     long stages;
     const double *A, *B, *E, *C;  /* (stages, stages) row-major, (stages), (stages), (stages) */
-    double exponent, rtol, atol, h_max, safety, fac_min, fac_max;
+    long deg;
+    const double *P;  /* (stages, deg): the dense output y(t + theta h) = y + h sum_i k_i sum_j P[i][j] theta^(j+1) */
+    double exponent, beta, rtol, atol, h_max, safety, fac_min, fac_max;  /* beta: the PI controller's memory */
     /* the history: plant states of the agents in hist_row, hist_nz values each, at offset hist_off in a point */
     long n_hist, hist_width;
     const long *hist_row, *hist_off, *hist_nz, *row_hist;  /* row_hist: the hist slot of an agent row, or -1 */
@@ -317,6 +320,7 @@ typedef struct {
     /* state of the integration */
     double t, h;
     int last_rejected;
+    double err_old;  /* the last accepted step's error (PI control), 1e-4 at the start */
     double *K;   /* (stages, n_state) */
     double *xn;  /* (n_state) the step's new state */
     double *xq;  /* (n_state) a sample's interpolated state */
@@ -324,7 +328,7 @@ typedef struct {
     long accepted, rejected, evaluations;
     /* the ring of accepted points (allocated here) */
     long cap, head, count;
-    double *ht, *hz, *hf;  /* (cap), (cap, hist_width), (cap, hist_width) */
+    double *ht, *hh, *hd;  /* per entry: step start, step size, (1 + deg, hist_width) values */
 } Adaptive;
 
 enum { STEP_UNDERFLOW = 4, NO_MEMORY = 5 };
@@ -334,50 +338,61 @@ enum { STEP_UNDERFLOW = 4, NO_MEMORY = 5 };
 
 void afsmc_adaptive_free(Adaptive *ad) {
     free(ad->ht);
-    free(ad->hz);
-    free(ad->hf);
-    ad->ht = ad->hz = ad->hf = NULL;
+    free(ad->hh);
+    free(ad->hd);
+    ad->ht = ad->hh = ad->hd = NULL;
     ad->cap = ad->count = ad->head = 0;
 }
 
+/* values per history entry: the step's start state and its deg dense-output vectors, for the history's agents */
+static long entry_width(const Adaptive *ad) { return (1 + ad->deg) * ad->hist_width; }
+
 /* bytes held by the history ring */
 long afsmc_adaptive_history_bytes(const Adaptive *ad) {
-    return ad->cap * (long)sizeof(double) * (1 + 2 * ad->hist_width);
+    return ad->cap * (long)sizeof(double) * (2 + entry_width(ad));
 }
 
 static long ring_at(const Adaptive *ad, long i) { return (ad->head + i) % ad->cap; }
 
-static int ring_push(Adaptive *ad, double t, const double *X, const double *F, const Net *net) {
+/* The accepted step from t of size h: y(t + theta h) = y + sum_j theta^j d_j, d_j = h sum_i P[i][j-1] k_i. */
+static int ring_push(Adaptive *ad, double t, double h, const double *X, const double *K, const Net *net) {
+    const long W = entry_width(ad), S = net->n_state, M = ad->stages, D = ad->deg;
     if (ad->count == ad->cap) {
-        long cap = ad->cap ? 2 * ad->cap : 64, w = ad->hist_width;
-        double *ht = malloc(sizeof(double) * cap), *hz = malloc(sizeof(double) * (cap * w + 1)),
-               *hf = malloc(sizeof(double) * (cap * w + 1));
-        if (!ht || !hz || !hf) {
-            free(ht); free(hz); free(hf);
+        long cap = ad->cap ? 2 * ad->cap : 64;
+        double *ht = malloc(sizeof(double) * cap), *hh = malloc(sizeof(double) * cap),
+               *hd = malloc(sizeof(double) * (cap * W + 1));
+        if (!ht || !hh || !hd) {
+            free(ht); free(hh); free(hd);
             return NO_MEMORY;
         }
         for (long i = 0; i < ad->count; i++) {
-            long p = ring_at(ad, i);
-            ht[i] = ad->ht[p];
-            memcpy(hz + i * w, ad->hz + p * w, sizeof(double) * w);
-            memcpy(hf + i * w, ad->hf + p * w, sizeof(double) * w);
+            long q = ring_at(ad, i);
+            ht[i] = ad->ht[q];
+            hh[i] = ad->hh[q];
+            memcpy(hd + i * W, ad->hd + q * W, sizeof(double) * W);
         }
-        free(ad->ht); free(ad->hz); free(ad->hf);
-        ad->ht = ht, ad->hz = hz, ad->hf = hf, ad->cap = cap, ad->head = 0;
+        free(ad->ht); free(ad->hh); free(ad->hd);
+        ad->ht = ht, ad->hh = hh, ad->hd = hd, ad->cap = cap, ad->head = 0;
     }
-    long p = ring_at(ad, ad->count++);
-    ad->ht[p] = t;
+    long q = ring_at(ad, ad->count++);
+    ad->ht[q] = t;
+    ad->hh[q] = h;
+    double *e = ad->hd + q * W;
     for (long s = 0; s < ad->n_hist; s++) {
-        long off = net->z_off[ad->hist_row[s]];
-        for (long k = 0; k < ad->hist_nz[s]; k++) {
-            ad->hz[p * ad->hist_width + ad->hist_off[s] + k] = X[off + k];
-            ad->hf[p * ad->hist_width + ad->hist_off[s] + k] = F[off + k];
+        const long off = net->z_off[ad->hist_row[s]], nz = ad->hist_nz[s], at = ad->hist_off[s];
+        for (long k = 0; k < nz; k++) {
+            e[at + k] = X[off + k];
+            for (long j = 0; j < D; j++) {
+                double acc = 0.0;
+                for (long i = 0; i < M; i++) acc += ad->P[i * D + j] * K[i * S + off + k];
+                e[(1 + j) * ad->hist_width + at + k] = h * acc;
+            }
         }
     }
     return OK;
 }
 
-/* Drop the points before t - d_max, keeping one at or before it: every query from time t on is after it. */
+/* Drop the entries that end before t - d_max: every query from time t on is after them. */
 static void ring_trim(Adaptive *ad, double t) {
     while (ad->count >= 2 && ad->ht[ring_at(ad, 1)] <= t - ad->d_max) {
         ad->head = (ad->head + 1) % ad->cap;
@@ -385,33 +400,20 @@ static void ring_trim(Adaptive *ad, double t) {
     }
 }
 
-/* cubic Hermite weights at s in [0, 1] of (y_a, h f_a, y_b, h f_b) */
-static void hermite_weights(double s, double *w) {
-    double r = 1.0 - s;
-    w[0] = (1.0 + 2.0 * s) * r * r;
-    w[1] = s * r * r;
-    w[2] = s * s * (3.0 - 2.0 * s);
-    w[3] = -s * s * r;
-}
-
-/* the plant state of hist slot `slot` at tau (0 <= tau <= the last point) into z */
+/* the plant state of hist slot `slot` at tau (0 < tau <= the end of the last step) into z */
 static void history_state(const Adaptive *ad, long slot, double tau, double *z) {
-    long lo = 0, hi = ad->count - 1;  /* the interval [lo, lo + 1] holding tau */
+    long lo = 0, hi = ad->count;  /* the last entry starting at or before tau */
     while (hi - lo > 1) {
         long mid = (lo + hi) / 2;
         if (ad->ht[ring_at(ad, mid)] <= tau) lo = mid; else hi = mid;
     }
-    long a = ring_at(ad, lo), b = ring_at(ad, lo + 1 < ad->count ? lo + 1 : lo);
-    double ta = ad->ht[a], dt = ad->ht[b] - ta, w[4];
-    const long off = ad->hist_off[slot], nz = ad->hist_nz[slot], W = ad->hist_width;
-    if (dt <= 0.0) {
-        for (long k = 0; k < nz; k++) z[k] = ad->hz[a * W + off + k];
-        return;
+    const long q = ring_at(ad, lo), off = ad->hist_off[slot], nz = ad->hist_nz[slot], H = ad->hist_width;
+    const double theta = (tau - ad->ht[q]) / ad->hh[q], *e = ad->hd + q * entry_width(ad);
+    for (long k = 0; k < nz; k++) {
+        double acc = 0.0;
+        for (long j = ad->deg; j >= 1; j--) acc = (acc + e[j * H + off + k]) * theta;
+        z[k] = e[off + k] + acc;
     }
-    hermite_weights((tau - ta) / dt, w);
-    for (long k = 0; k < nz; k++)
-        z[k] = ((w[0] * ad->hz[a * W + off + k] + w[1] * dt * ad->hf[a * W + off + k])
-                + w[2] * ad->hz[b * W + off + k]) + w[3] * dt * ad->hf[b * W + off + k];
 }
 
 /* What every link delivers at time t: the f-taps rebuilt from the history, T = 0 links the current packet. */
@@ -421,7 +423,7 @@ static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
         double tau = t - ad->xtap_delay[q];
         long row = ad->xtap_row[q];
         double *b = ad->xtap_buf + q * ad->xw;
-        if (tau < 0.0) {  /* P(0) */
+        if (tau <= 0.0) {  /* P(0), which the packet at t = 0 equals */
             for (long k = 0; k < 4 * n; k++) b[ad->x_xpart + k] = ad->p0[row * size + k];
             continue;
         }
@@ -436,7 +438,7 @@ static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
     for (long f = 0; f < ad->n_ftap; f++) {
         long row = ad->ftap_row[f];
         double *p = ad->ftap_buf + f * (13 * n), *R = p + 5 * n, *e = p + 9 * n;
-        if (t - ad->ftap_delay[f] < 0.0) {
+        if (t - ad->ftap_delay[f] <= 0.0) {
             for (long k = 0; k < size; k++) p[k] = ad->p0[row * size + k];
             continue;
         }
@@ -487,7 +489,6 @@ int afsmc_adaptive_start(Net *net, Adaptive *ad, const double *X, double *t_out,
     if (code != OK) return code;
     for (long i = 0; i < net->N; i++)
         for (long k = 0; k < size; k++) ad->p0[i * size + k] = net->work[i * net->ws + net->w_packet + k];
-    if ((code = ring_push(ad, 0.0, X, ad->K, net)) != OK) return code;
     ad->t = 0.0;
     write_sample(net, ad, 0.0, X, t_out, y_out, n_out, x_out, progress);
     return OK;
@@ -553,16 +554,23 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         /* accepted */
         const double t_new = lands ? t + to_bp : t + h;
         if (lands) ad->bp_next++;
-        if ((code = ring_push(ad, t_new, xn, K + (M - 1) * S, net)) != OK) return code;
-        /* the samples in (t, t_new]: the Hermite state between the step's ends, evaluated there */
+        if ((code = ring_push(ad, t, t_new - t, X, K, net)) != OK) return code;
+        /* the samples in (t, t_new]: the dense output of the step, evaluated there */
         while (ad->sample_next < ad->n_samples && ad->t_samples[ad->sample_next] <= t_new + eps) {
-            double ts = ad->t_samples[ad->sample_next], w[4];
+            double ts = ad->t_samples[ad->sample_next];
             if (ts >= t_new - eps) {
                 for (long k = 0; k < S; k++) ad->xq[k] = xn[k];
             } else {
-                hermite_weights((ts - t) / h, w);
-                for (long k = 0; k < S; k++)
-                    ad->xq[k] = ((w[0] * X[k] + w[1] * h * K[k]) + w[2] * xn[k]) + w[3] * h * K[(M - 1) * S + k];
+                const double theta = (ts - t) / (t_new - t);
+                for (long k = 0; k < S; k++) {
+                    double acc = 0.0;
+                    for (long j = ad->deg - 1; j >= 0; j--) {
+                        double d = 0.0;
+                        for (long i = 0; i < M; i++) d += ad->P[i * ad->deg + j] * K[i * S + k];
+                        acc = (acc + (t_new - t) * d) * theta;
+                    }
+                    ad->xq[k] = X[k] + acc;
+                }
             }
             if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info)) != OK) return code;
             write_sample(net, ad, ts, ad->xq, t_out, y_out, n_out, x_out, progress);
@@ -572,7 +580,10 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         for (long k = 0; k < S; k++) K[k] = K[(M - 1) * S + k];
         ad->t = t_new;
         ad->accepted++;
-        double fac = err == 0.0 ? ad->fac_max : ad->safety * pow(err, -ad->exponent);
+        /* PI step control (Gustafsson; Hairer & Wanner's DOPRI5): err^-(exponent - 0.75 beta) err_old^beta */
+        double fac = err == 0.0 ? ad->fac_max
+                                : ad->safety * pow(err, -(ad->exponent - 0.75 * ad->beta)) * pow(ad->err_old, ad->beta);
+        ad->err_old = err > 1e-4 ? err : 1e-4;
         if (fac > ad->fac_max) fac = ad->fac_max;
         if (ad->last_rejected && fac > 1.0) fac = 1.0;
         if (fac < ad->fac_min) fac = ad->fac_min;

@@ -56,10 +56,33 @@ def test_each_pair_has_its_stated_orders(name):
         assert abs(observed - order) < 0.3, (name, order, observed)
 
 
+@pytest.mark.parametrize("name", ADAPTIVE_METHODS)
+def test_each_dense_output_has_its_stated_order(name):
+    """One step of y' = cos(t) y from t = 0.3, interpolated inside: the error falls as h^(dense_order + 1)
+    (bs23's cubic Hermite: h^4; dopri5's quartic: h^5)."""
+    pair = PAIRS[name]
+    a = [[float(v) for v in row] for row in pair.a]
+    c, P = [float(v) for v in pair.c], [[float(v) for v in row] for row in pair.dense]
+
+    def error(h, theta=0.5, t0=0.3):
+        y0 = math.exp(math.sin(t0))
+        k = []
+        for j in range(len(c)):
+            y = y0 + h * sum(a[j][i] * k[i] for i in range(j))
+            k.append(math.cos(t0 + c[j] * h) * y)
+        y = y0 + h * sum(k[i] * sum(P[i][q] * theta ** (q + 1) for q in range(len(P[0]))) for i in range(len(c)))
+        return abs(y - math.exp(math.sin(t0 + theta * h)))
+
+    observed = math.log2(error(0.1) / error(0.05))
+    assert abs(observed - (pair.dense_order + 1)) < 0.3, (name, observed)
+
+
 def test_a_tableau_that_is_not_fsal_is_refused():
     bs = PAIRS["bs23"]
     with pytest.raises(ValueError, match="not FSAL"):
-        flat_adaptive.EmbeddedPair("bad", 3, 2, bs.c, bs.a[:-1] + (bs.b_hat,), bs.b, bs.b_hat)
+        flat_adaptive.EmbeddedPair("bad", 3, 2, bs.c, bs.a[:-1] + (bs.b_hat,), bs.b, bs.b_hat, bs.dense, 3)
+    with pytest.raises(ValueError, match="dense output must end"):
+        flat_adaptive.EmbeddedPair("bad", 3, 2, bs.c, bs.a, bs.b, bs.b_hat, bs.dense[::-1], 3)
 
 
 def test_methods_are_listed_once():
@@ -78,10 +101,10 @@ def references():
     """RK4 references on the paper networks, with the change from doubling their step.
 
     The RIP network's first 0.1 s is a fast transient of the weights: at dt = 1e-3 halving the step
-    still moves the positions by 2e-4, so its reference takes dt = 1e-3 / 32.
+    still moves the positions by 2e-4, so its reference takes dt = 1e-3 / 64.
     """
     out = {}
-    for name, builder, dt in (("quadrotor", paper.quadrotor_network, 1e-3), ("rip", paper.rip_network, 1e-3 / 32)):
+    for name, builder, dt in (("quadrotor", paper.quadrotor_network, 1e-3), ("rip", paper.rip_network, 1e-3 / 64)):
         net = builder()
         ref = simulate_flat(net, HORIZON, dt=dt, output_step=0.01, backend="c")
         coarse = simulate_flat(net, HORIZON, dt=2 * dt, output_step=0.01, backend="c")
