@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from .controllers import VARIANTS
-from .flat import BACKENDS
+from .flat import BACKENDS, METHODS
 from .scenario import ENGINES
 
 __all__ = ["main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_FAILED", "EXIT_INTERRUPTED"]
@@ -25,6 +25,8 @@ def _overrides(args) -> list[str]:
         extra.append(f'controller.variant="{args.controller}"')
     if getattr(args, "engine", None):
         extra.append(f'simulation.engine="{args.engine}"')
+    if getattr(args, "method", None):
+        extra.append(f'simulation.method="{args.method}"')
     return extra
 
 
@@ -152,6 +154,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--backend", choices=BACKENDS, default="auto",
                      help="how the flat engine runs: compiled C (gcc, cached) or numpy; auto = C when gcc is "
                           "installed and the links are exact (default)")
+    run.add_argument("--method", choices=METHODS,
+                     help="integration (overrides simulation.method): rk4 = fixed step dt (default); bs23, dopri5 = "
+                          "error-controlled steps of the flat engine (C backend; simulation.rtol, simulation.atol)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario key (dotted, TOML value); short forms: delay=T, "
                           "graph=chain|star|bidir, agents=N (scenarios with [generate]). Repeatable.")

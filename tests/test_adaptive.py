@@ -11,7 +11,7 @@ import pytest
 from test_flat import random_tree_network
 
 from afsmc_blocks import flat_adaptive, flat_compiled, graph, paper
-from afsmc_blocks.cli import EXIT_OK, main
+from afsmc_blocks.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from afsmc_blocks.controllers import ControllerSettings
 from afsmc_blocks.errors import CompiledBackendError, DelayError, SimulationDivergedError, SingularPhiError
 from afsmc_blocks.flat import METHODS, simulate_flat
@@ -242,6 +242,12 @@ def test_scenarios_and_the_cli_run_adaptive_methods(tmp_path):
                  "simulation.horizon=2", "--out", str(out)]) == EXIT_OK
     doc = json.loads((out / "metrics.json").read_text())
     assert (doc["engine"], doc["backend"], doc["method"], doc["diverged"]) == ("flat", "c", "bs23", False)
+    assert main(["run", str(DIAGRAMS / "rip_paper.toml"), "--method", "dopri5", "--set", "simulation.horizon=1",
+                 "--out", str(out)]) == EXIT_OK
+    assert json.loads((out / "metrics.json").read_text())["method"] == "dopri5"
+    assert main(["run", str(DIAGRAMS / "rip_paper.toml"), "--method", "dopri5", "--engine", "blocks", "--out",
+                 str(tmp_path / "no")]) == EXIT_BAD_INPUT
+    assert not (tmp_path / "no").exists()
 
 
 # --------------------------------------------------------------------------- errors
