@@ -414,7 +414,8 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
         Tolerances of an adaptive method's local error, ``atol + rtol * |x|`` per state
         (default 1e-7 and 1e-9).
     max_step : float, optional
-        Largest step of an adaptive method (it never exceeds the shortest positive delay).
+        Largest step of an adaptive method (it never exceeds the shortest positive delay;
+        default: no other limit).
 
     Returns
     -------
@@ -445,7 +446,7 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
     if not isinstance(network, Network):
         raise TypeError(f"simulate_flat() takes a Network from build_network, got {type(network).__name__}")
     _check_horizon(t_final, dt)
-    tolerances = _adaptive_options(method, backend, rtol, atol, max_step)
+    tolerances = _adaptive_options(method, backend, rtol, atol, max_step, output_step)
     backend = resolve_backend(network, backend)
     model = _FlatNetwork(network, _pade_order_of(network))
     model.check_layout(network)
@@ -506,14 +507,15 @@ def simulate_flat(network: Network, t_final: float, *, dt: float = 1e-3, x0=None
 
 
 def _adaptive_options(method: str, backend: str, rtol: float | None, atol: float | None,
-                      max_step: float | None) -> dict | None:
+                      max_step: float | None, output_step: float | None) -> dict | None:
     """The tolerances of an adaptive ``method`` (None for ``rk4``), after checking every option.
 
     Raises
     ------
     ValueError
         For an unknown method, an adaptive method with ``backend="numpy"``, tolerances given to
-        ``rk4``, or a tolerance or ``max_step`` that is not positive and finite.
+        ``rk4``, or a tolerance, ``max_step`` or ``output_step`` that is not positive (and finite,
+        but for ``max_step``).
     """
     if method not in METHODS:
         raise ValueError(f"unknown integration method '{method}'; choose one of: {', '.join(METHODS)}")
@@ -527,9 +529,10 @@ def _adaptive_options(method: str, backend: str, rtol: float | None, atol: float
     if backend == "numpy":
         raise ValueError(f"method='{method}' runs on the C backend; the numpy backend integrates with "
                          "method='rk4' only (use backend='auto' or 'c')")
-    for name, value in options.items():
-        if value is not None and not (np.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be positive and finite, got {value}")
+    for name, value in {**options, "output_step": output_step}.items():
+        if value is not None and not (value > 0 and (np.isfinite(value) or name == "max_step")):
+            raise ValueError(f"{name} must be positive and finite{' (or inf)' if name == 'max_step' else ''}, "
+                             f"got {value}")
     from .flat_adaptive import DEFAULT_ATOL, DEFAULT_RTOL
 
     return {"rtol": DEFAULT_RTOL if rtol is None else float(rtol),

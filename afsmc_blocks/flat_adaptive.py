@@ -173,7 +173,10 @@ def breakpoints(delays, t_final: float, depth: int = 3) -> np.ndarray:
     """The times where the derivatives of an exact-delay network may kink, up to ``t_final``.
 
     Sums of up to ``depth`` positive delays (with repetition), then ``t_final``: the constant
-    pre-history makes a kink at ``t = 0`` that every link passes on ``T`` later.
+    pre-history makes a kink at ``t = 0`` that every link passes on ``T`` later. Sums closer
+    than ``1e-8 max(1, t_final)`` are merged, and only the earliest 100 000 are kept (many
+    distinct delays would otherwise give millions of steps); the error control handles the
+    kinks left out.
 
     Parameters
     ----------
@@ -187,24 +190,26 @@ def breakpoints(delays, t_final: float, depth: int = 3) -> np.ndarray:
     Returns
     -------
     ndarray
-        Ascending, unique (to 1e-12 relative), all in ``(0, t_final]``.
+        Ascending, all in ``(0, t_final]``.
 
     Examples
     --------
     >>> breakpoints([0.5, 0.5, 0.0], 2.0).tolist()
     [0.5, 1.0, 1.5, 2.0]
     """
-    positive = sorted({float(T) for T in delays if T > 0})
-    sums = {0.0}
+    t_final = float(t_final)
+    positive = np.unique([float(T) for T in delays if T > 0])
+    gap = 1e-8 * max(1.0, t_final)
+    level, times = np.zeros(1), np.zeros(0)
     for _ in range(depth):
-        sums |= {s + T for s in sums for T in positive if s + T < t_final}
-        if len(sums) > _MAX_BREAKPOINTS:
+        level = (level[:, None] + positive[None, :]).ravel()
+        level = np.unique(level[level < t_final - gap])[:_MAX_BREAKPOINTS]
+        times = np.unique(np.concatenate([times, level]))[:_MAX_BREAKPOINTS]
+        if not len(level):
             break
-    times = np.array(sorted(sums - {0.0}) + [float(t_final)])
-    keep = np.concatenate([[True], np.diff(times) > 1e-12 * max(1.0, float(t_final))])
-    times = times[keep]
-    times[-1] = float(t_final)
-    return times
+    if len(times):
+        times = times[np.concatenate([[True], np.diff(times) > gap])]
+    return np.concatenate([times, [t_final]])
 
 
 class _Adaptive(ctypes.Structure):

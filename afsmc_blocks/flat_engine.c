@@ -506,32 +506,39 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
     while (ad->t < t_stop && ad->t < t_final) {
         const double t = ad->t, eps = 1e-12 * (t > 1.0 ? t : 1.0), h_min = 1e-10 * (t > 1.0 ? t : 1.0);
         while (ad->bp_next < ad->n_bp && ad->bp[ad->bp_next] <= t + eps) ad->bp_next++;
+        if (ad->bp_next >= ad->n_bp) break;  /* t_final reached (a step lands on it exactly) */
         double h = ad->h < ad->h_max ? ad->h : ad->h_max;
-        const double to_bp = ad->bp[ad->bp_next] - t;
+        const double bp = ad->bp[ad->bp_next], to_bp = bp - t;
         if (h >= to_bp - eps) h = to_bp;
         else if (h > 0.5 * to_bp) h = 0.5 * to_bp;  /* no sliver before a breakpoint */
-        const int lands = h == to_bp;
+        const int lands = h == to_bp;  /* then the step ends on bp itself, not on t + (bp - t) */
         /* the stages 2 .. M (stage 1 is the last accepted one's last stage: FSAL) */
         int failed = OK;
         for (long j = 1; j < M && failed == OK; j++) {
             const double *a = ad->A + j * M;
-            double *xs = j == M - 1 ? xn : ad->xq;
-            for (long k = 0; k < S; k++) {
-                double acc = 0.0;
-                for (long i = 0; i < j; i++) acc += a[i] * K[i * S + k];
-                xs[k] = X[k] + h * acc;
+            double *restrict xs = j == M - 1 ? xn : ad->xq;
+            for (long k = 0; k < S; k++) xs[k] = X[k];
+            for (long i = 0; i < j; i++) {
+                const double c = h * a[i], *restrict Ki = K + i * S;
+                if (c != 0.0)
+                    for (long k = 0; k < S; k++) xs[k] += c * Ki[k];
             }
-            double tj = lands && j == M - 1 ? t + to_bp : t + ad->C[j] * h;
+            double tj = lands && j == M - 1 ? bp : t + ad->C[j] * h;
             failed = evaluate_at(net, ad, tj, xs, K + j * S, info);
         }
         double err = 0.0;
         long worst = 0;
         if (failed == OK) {
+            double *restrict ev = ad->dq;  /* the error estimate h sum_i E_i k_i */
+            for (long k = 0; k < S; k++) ev[k] = 0.0;
+            for (long i = 0; i < M; i++) {
+                const double c = h * ad->E[i], *restrict Ki = K + i * S;
+                if (c != 0.0)
+                    for (long k = 0; k < S; k++) ev[k] += c * Ki[k];
+            }
             for (long k = 0; k < S; k++) {
-                double e = 0.0;
-                for (long i = 0; i < M; i++) e += ad->E[i] * K[i * S + k];
                 double scale = ad->atol + ad->rtol * fmax(fabs(X[k]), fabs(xn[k]));
-                double r = fabs(h * e) / scale;
+                double r = fabs(ev[k]) / scale;
                 if (r != r) {  /* NaN: reject */
                     err = r, worst = k;
                     break;
@@ -552,7 +559,7 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
             continue;
         }
         /* accepted */
-        const double t_new = lands ? t + to_bp : t + h;
+        const double t_new = lands ? bp : t + h;
         if (lands) ad->bp_next++;
         if ((code = ring_push(ad, t, t_new - t, X, K, net)) != OK) return code;
         /* the samples in (t, t_new]: the dense output of the step, evaluated there */

@@ -151,13 +151,15 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
     network = scenario.build()
     t1 = time.perf_counter()
     if engine == "flat":
-        backend = resolve_backend(network, backend)
+        resolved = resolve_backend(network, backend)
+        # an adaptive method needs C: left at "auto", simulate_flat says why C cannot run here
+        backend = resolved if scenario.method == "rk4" or resolved == "c" else backend
     kwargs = {} if engine == "blocks" else {"engine": engine, "backend": backend}
     if scenario.method != "rk4":
         if engine != "flat":
             raise ValueError(f"method '{scenario.method}' is an adaptive method of the flat engine; this run uses "
                              f"engine '{engine}' (add --engine flat, or --set simulation.method=rk4)")
-        kwargs.update(method=scenario.method, rtol=scenario.rtol, atol=scenario.atol)
+        kwargs.update(method=scenario.method, rtol=scenario.rtol, atol=scenario.atol, max_step=scenario.max_step)
     result = metrics = error = None
     try:
         if engine == "fmu":  # every agent a Co-Simulation FMU, stepped by afsmc_blocks.fmi's master

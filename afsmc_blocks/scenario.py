@@ -71,7 +71,7 @@ SCHEMA: dict[str, Any] = {
                    "gamma_f": 1.0, "eta": 1.0, "phi_mode": "model", "adaptive_sign": "spec",
                    "fuzzy": {"scale": 1.0, "centres": None, "sigma": None}},
     "simulation": {"horizon": 15.0, "dt": 1e-3, "output_step": 0.01, "engine": "auto", "method": "rk4",
-                   "rtol": None, "atol": None},
+                   "rtol": None, "atol": None, "max_step": None},
 }
 _AGENT_KEYS = ("initial", "parameters", "model_parameters")
 _LINK_KEYS = ("from", "to", "T")
@@ -107,8 +107,8 @@ class Scenario:
         ``auto``, ``blocks``, ``flat`` or ``fmu``.
     method : str
         ``rk4`` (fixed step ``dt``), or the flat engine's adaptive ``bs23`` or ``dopri5``.
-    rtol, atol : float or None
-        Tolerances of an adaptive method (None: its defaults).
+    rtol, atol, max_step : float or None
+        Tolerances and largest step of an adaptive method (None: its defaults).
     generated : bool
         True when the agents come from ``[generate]``.
     description : str
@@ -133,6 +133,7 @@ class Scenario:
     method: str = "rk4"
     rtol: float | None = None
     atol: float | None = None
+    max_step: float | None = None
 
     @property
     def n_agents(self) -> int:
@@ -395,7 +396,7 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     engine = _choice(source, "simulation.engine", sim["engine"], ENGINES)
     method = _choice(source, "simulation.method", sim["method"], METHODS)
     tolerances = {}
-    for key in ("rtol", "atol"):
+    for key in ("rtol", "atol", "max_step"):
         if sim[key] is None:
             tolerances[key] = None
         elif method == "rk4":

@@ -302,7 +302,7 @@ def _network_parts(model):
 def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: float | None = None,
              progress: bool = False, consistent_start: bool | None = None,
              engine: str = "blocks", backend: str = "auto", method: str = "rk4", rtol: float | None = None,
-             atol: float | None = None) -> SimulationResult:
+             atol: float | None = None, max_step: float | None = None) -> SimulationResult:
     """Simulate a diagram with exact transport delays.
 
     Parameters
@@ -339,6 +339,8 @@ def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: f
         error-controlled steps (C backend; see :func:`afsmc_blocks.flat.simulate_flat`).
     rtol, atol : float, optional
         Tolerances of an adaptive method.
+    max_step : float, optional
+        Largest step of an adaptive method.
 
     Returns
     -------
@@ -362,9 +364,9 @@ def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: f
     if engine == "blocks" and backend != "auto":
         raise ValueError(f"backend='{backend}' selects how the flat engine runs; the block engine has no backends "
                          "(use engine='flat', or leave backend='auto')")
-    if engine == "blocks" and (method != "rk4" or rtol is not None or atol is not None):
-        raise ValueError(f"method='{method}' (and rtol, atol) select the flat engine's adaptive steps; the block "
-                         "engine integrates with method='rk4' (use engine='flat')")
+    if engine == "blocks" and (method != "rk4" or rtol is not None or atol is not None or max_step is not None):
+        raise ValueError(f"method='{method}' (and rtol, atol, max_step) select the flat engine's adaptive steps; "
+                         "the block engine integrates with method='rk4' (use engine='flat')")
     if engine == "flat":
         from .flat import simulate_flat
         from .network import Network
@@ -373,7 +375,8 @@ def simulate(model, t_final: float, *, dt: float = 1e-3, x0=None, output_step: f
             raise TypeError("engine='flat' compiles a Network from build_network (its plants, controllers and "
                             f"graph); got {type(model).__name__}. Run a bare diagram with engine='blocks'")
         return simulate_flat(model, t_final, dt=dt, x0=x0, output_step=output_step, progress=progress,
-                             consistent_start=consistent_start, backend=backend, method=method, rtol=rtol, atol=atol)
+                             consistent_start=consistent_start, backend=backend, method=method, rtol=rtol, atol=atol,
+                             max_step=max_step)
     system, default_x0 = _network_parts(model)
     if system.ninputs:
         raise ValueError(f"diagram '{system.name}' has {system.ninputs} external inputs; "

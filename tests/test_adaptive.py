@@ -93,6 +93,19 @@ def test_breakpoints_are_the_sums_of_up_to_three_delays():
     np.testing.assert_allclose(breakpoints([0.3, 0.5, 0.0], 1.2), [0.3, 0.5, 0.6, 0.8, 0.9, 1.0, 1.1, 1.2])
     assert breakpoints([0.0], 2.0).tolist() == [2.0]
     assert breakpoints([0.5], 1.0).tolist() == [0.5, 1.0]  # t_final itself only once
+    many = breakpoints(np.random.default_rng(0).uniform(0.1, 1.0, 200), 15.0)  # 1.3 million sums
+    assert len(many) <= 100_001 and np.diff(many).min() > 1e-8 * 15 and many[-1] == 15.0
+
+
+def test_a_step_lands_exactly_on_the_horizon():
+    """A network at rest: the steps grow fast, and the last one starts before t_final / 2, where bp - t + t
+    need not be bp. The run ends exactly at t_final, the same way every time."""
+    net = paper.rip_network()
+    t_final = 0.021761058701956732
+    runs = [simulate_flat(net, t_final, x0=np.zeros(net.initial_state().size), method="bs23") for _ in range(3)]
+    work = {(r.steps, r.rejected_steps, r.rhs_evaluations) for r in runs}
+    assert work == {(runs[0].steps, 0, runs[0].rhs_evaluations)}
+    assert runs[0].t[-1] == t_final and runs[0].steps <= 5
 
 
 # --------------------------------------------------------------------------- accuracy
@@ -184,6 +197,20 @@ def test_zero_delay_links_and_per_link_delays_on_a_random_tree():
     result = simulate_flat(net, 0.8, output_step=0.05, method="bs23", rtol=1e-10, atol=1e-10)
     assert np.abs(positions(result) - positions(ref)).max() < 1e-8
     assert np.abs(result.states - ref.states).max() < 1e-6
+
+
+def test_delayed_cycles_mixed_delays_and_a_leader_that_receives():
+    """A bidirectional chain with a different delay on each direction, one of them 0: the sender's
+    in-neighbour is the receiver itself, and the leader (agent 1) listens to agent 2."""
+    agents = [AgentSpec(quadrotor(), z0) for z0 in paper.QUADROTOR_INITIAL]
+    delay = {(1, 2): 0.5, (2, 1): 0.3, (2, 3): 0.0, (3, 2): 0.2}
+    net = build_network(graph.bidirectional_chain(3), agents, reference=[1.0, 1.0], delay=delay)
+    assert net.graph.neighbours(1)  # the leader receives
+    ref = simulate_flat(net, 2.0, output_step=0.01, backend="c")
+    for method in ADAPTIVE_METHODS:
+        result = simulate_flat(net, 2.0, output_step=0.01, method=method, rtol=1e-10, atol=1e-10)
+        assert np.abs(positions(result) - positions(ref)).max() < 1e-8, method
+    assert np.abs(positions(ref)[-1] - positions(ref)[0]).max() > 0.1
 
 
 def test_zero_delays_on_a_cycle():
@@ -287,11 +314,31 @@ def test_domain_edge_and_singular_phi_are_reported():
     (dict(method="bs23", backend="numpy"), ValueError, "the numpy backend integrates with method='rk4' only"),
     (dict(method="bs23", rtol=0.0), ValueError, "rtol must be positive and finite, got 0.0"),
     (dict(method="dopri5", atol=float("nan")), ValueError, "atol must be positive and finite, got nan"),
-    (dict(method="dopri5", max_step=-1.0), ValueError, "max_step must be positive and finite, got -1.0"),
+    (dict(method="dopri5", max_step=-1.0), ValueError, "max_step must be positive and finite (or inf), got -1.0"),
+    (dict(method="bs23", output_step=0.0), ValueError, "output_step must be positive and finite, got 0.0"),
 ])
 def test_bad_options_are_refused(kwargs, error, match):
     with pytest.raises(error, match=match.replace("(", r"\(").replace(")", r"\)")):
         simulate_flat(paper.rip_network(), 0.1, **kwargs)
+
+
+def test_max_step_caps_the_steps():
+    net = paper.quadrotor_network()
+    free = simulate_flat(net, 1.0, output_step=0.1, method="dopri5", max_step=math.inf)
+    capped = simulate_flat(net, 1.0, output_step=0.1, method="dopri5", max_step=2e-4)
+    assert free.steps < 200 and capped.steps >= 5000
+    assert np.abs(positions(free) - positions(capped)).max() < 1e-6
+
+
+def test_without_a_compiler_runs_say_so(monkeypatch, tmp_path):
+    monkeypatch.setenv("CC", "no-such-compiler")
+    with pytest.raises(CompiledBackendError, match="no C compiler: 'no-such-compiler' is not installed"):
+        simulate_flat(paper.rip_network(), 0.1, method="bs23")
+    from afsmc_blocks.run import run_scenario
+
+    scenario = load_scenario(DIAGRAMS / "rip_paper.toml", ["simulation.method=bs23", "simulation.horizon=0.1"])
+    with pytest.raises(CompiledBackendError, match="no C compiler"):
+        run_scenario(scenario)
 
 
 def test_adaptive_methods_refuse_pade_networks_and_the_block_engine():
