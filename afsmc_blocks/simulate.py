@@ -95,12 +95,14 @@ class DiagramEvaluator:
         the x-parts of what a controller receives (SPEC §10)."""
         n_blocks = len(self.blocks)
         feed = [_has_feedthrough(b) for b in self.blocks]
+        # block k depends directly on block q when one of k's inputs reads one of q's outputs and k has
+        # feedthrough; from the nonzeros of connect_map at once (a loop over block pairs is O(blocks^2) calls)
+        input_owner = np.repeat(np.arange(n_blocks), [b.ninputs for b in self.blocks])
+        output_owner = np.repeat(np.arange(n_blocks), [b.noutputs for b in self.blocks])
+        inputs, outputs = np.nonzero(self.connect_map)
         adjacency = np.zeros((n_blocks, n_blocks), dtype=bool)
-        for k, (_, uk, _) in enumerate(self.slices):
-            if feed[k]:
-                rows = self.connect_map[uk]
-                for q, (_, _, yq) in enumerate(self.slices):
-                    adjacency[k, q] = bool(np.any(rows[:, yq]))
+        adjacency[input_owner[inputs], output_owner[outputs]] = True
+        adjacency[~np.array(feed, dtype=bool)] = False
         _, labels = connected_components(adjacency, directed=True, connection="strong")
         members: dict[int, list[int]] = {}
         for k, label in enumerate(labels):
