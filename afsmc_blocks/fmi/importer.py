@@ -163,6 +163,23 @@ class _Instance:
             text = " ".join(self.log[before:]) or str(exc)
             raise FMUCallError(exc.function, f"{text} ({self.opened.path.name})", time) from None
 
+    def _raw(self, function: str, *args, time: float | None = None):
+        """Call the FMI function ``fmi<version><function>`` of the instance (same signature in FMI 2 and 3)."""
+        name = self.fmi(function)
+        return self.call(name, getattr(self.fmu, name), self.fmu.component, *args, time=time)
+
+    def set_time(self, t: float) -> None:
+        self._raw("SetTime", t, time=t)
+
+    def set_states(self, x: np.ndarray, n: int, time: float) -> None:
+        self._raw("SetContinuousStates", x.ctypes.data_as(_C_DOUBLE_P), n, time=time)
+
+    def get_states(self, x: np.ndarray, n: int) -> None:
+        self._raw("GetContinuousStates", x.ctypes.data_as(_C_DOUBLE_P), n)
+
+    def enter_event_mode(self) -> None:
+        self.call(self.fmi("EnterEventMode"), self.fmu.enterEventMode)
+
     def real_vrs(self, names: list[str]) -> ctypes.Array:
         vrs = [self.variables[n].valueReference for n in names]
         return (ctypes.c_uint * max(len(vrs), 1))(*vrs)
@@ -245,23 +262,9 @@ class _Instance2(_Instance):
         self.call("fmi2GetReal", self.fmu.fmi2GetReal, self.fmu.component, vrs, n, out.ctypes.data_as(_C_DOUBLE_P),
                   time=time)
 
-    def set_time(self, t: float) -> None:
-        self.call("fmi2SetTime", self.fmu.fmi2SetTime, self.fmu.component, t, time=t)
-
-    def set_states(self, x: np.ndarray, n: int, time: float) -> None:
-        self.call("fmi2SetContinuousStates", self.fmu.fmi2SetContinuousStates, self.fmu.component,
-                  x.ctypes.data_as(_C_DOUBLE_P), n, time=time)
-
-    def get_states(self, x: np.ndarray, n: int) -> None:
-        self.call("fmi2GetContinuousStates", self.fmu.fmi2GetContinuousStates, self.fmu.component,
-                  x.ctypes.data_as(_C_DOUBLE_P), n)
-
     def get_derivatives(self, dx: np.ndarray, n: int, time: float) -> None:
         self.call("fmi2GetDerivatives", self.fmu.fmi2GetDerivatives, self.fmu.component,
                   dx.ctypes.data_as(_C_DOUBLE_P), n, time=time)
-
-    def enter_event_mode(self) -> None:
-        self.call("fmi2EnterEventMode", self.fmu.enterEventMode)
 
     def enter_continuous_time(self) -> None:
         for _ in range(100):
@@ -355,23 +358,9 @@ class _Instance3(_Instance):
         self.call("fmi3GetFloat64", self.fmu.fmi3GetFloat64, self.fmu.component, vrs, n,
                   out.ctypes.data_as(_C_DOUBLE_P), n, time=time)
 
-    def set_time(self, t: float) -> None:
-        self.call("fmi3SetTime", self.fmu.fmi3SetTime, self.fmu.component, t, time=t)
-
-    def set_states(self, x: np.ndarray, n: int, time: float) -> None:
-        self.call("fmi3SetContinuousStates", self.fmu.fmi3SetContinuousStates, self.fmu.component,
-                  x.ctypes.data_as(_C_DOUBLE_P), n, time=time)
-
-    def get_states(self, x: np.ndarray, n: int) -> None:
-        self.call("fmi3GetContinuousStates", self.fmu.fmi3GetContinuousStates, self.fmu.component,
-                  x.ctypes.data_as(_C_DOUBLE_P), n)
-
     def get_derivatives(self, dx: np.ndarray, n: int, time: float) -> None:
         self.call("fmi3GetContinuousStateDerivatives", self.fmu.fmi3GetContinuousStateDerivatives,
                   self.fmu.component, dx.ctypes.data_as(_C_DOUBLE_P), n, time=time)
-
-    def enter_event_mode(self) -> None:
-        self.call("fmi3EnterEventMode", self.fmu.enterEventMode)
 
     def enter_continuous_time(self) -> None:
         for _ in range(100):
