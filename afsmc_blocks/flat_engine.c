@@ -416,7 +416,8 @@ static void history_state(const Adaptive *ad, long slot, double tau, double *z) 
     }
 }
 
-/* What every link delivers at time t: the f-taps rebuilt from the history, T = 0 links the current packet. */
+/* What the delayed links deliver at time t: the f-taps rebuilt from the history (point_links made every
+ * link read its f-tap, or the current packet for T = 0). */
 static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
     const long n = net->n, size = 5 * n;
     for (long q = 0; q < ad->n_xtap; q++) {
@@ -455,11 +456,17 @@ static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
         const double *g = net->prm + net->prm_off[row] + 2 * K->np;
         K->slide(own + ad->x_x, own + ad->x_terms, R, g, p + 4 * n, e);
     }
+    return OK;
+}
+
+/* Where each link reads its packet from after the start, for the whole run: its f-tap, or for T = 0 the
+ * sender's current packet (deliver_history refills both buffers at every evaluation). */
+static void point_links(Net *net, const Adaptive *ad) {
     for (long l = 0; l < net->L; l++) {
         long f = ad->link_ftap[l];
-        net->dl[l] = f < 0 ? net->work + net->link_sender[l] * net->ws + net->w_packet : ad->ftap_buf + f * (13 * n);
+        net->dl[l] = f < 0 ? net->work + net->link_sender[l] * net->ws + net->w_packet
+                           : ad->ftap_buf + f * (13 * net->n);
     }
-    return OK;
 }
 
 static int evaluate_at(Net *net, Adaptive *ad, double t, const double *X, double *xdot, double *info) {
@@ -491,6 +498,7 @@ int afsmc_adaptive_start(Net *net, Adaptive *ad, const double *X, double *t_out,
         for (long k = 0; k < size; k++) ad->p0[i * size + k] = net->work[i * net->ws + net->w_packet + k];
     ad->t = 0.0;
     write_sample(net, ad, 0.0, X, t_out, y_out, n_out, x_out, progress);
+    point_links(net, ad);
     return OK;
 }
 
