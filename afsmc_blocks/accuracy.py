@@ -16,7 +16,9 @@ same network on the flat engine (C backend when gcc is installed), more accurate
 
 The estimate of a quantity is the largest difference over the common samples, the agents and the
 channels of the positions ``x^1`` (``positions``), the sliding variables ``s`` (``sliding``) and the
-adaptive weights, the controllers' states (``weights``). Each metric of docs/theory.md §11 gets its
+adaptive weights, the controllers' states (``weights``); a run that keeps only some columns
+(``simulation.record``) is compared on those, with the summary's statistics of ``x^1`` and ``s``
+standing for the agents it did not keep. Each metric of docs/theory.md §11 gets its
 own estimate the same way: its difference between the two runs (times the Richardson factor).
 
 **A requested accuracy** (:func:`choose_integration`, ``simulation.accuracy``). A trial pair at the
@@ -40,10 +42,12 @@ import numpy as np
 from . import defaults
 from .digits import format_error
 from .engines import SimulationResult, simulate
+from .engines.record import Record
 from .errors import SimulationDivergedError
 from .network import Network
-from .report import network_metrics
+from .report import run_metrics
 from .roles import role_of
+from .signals import signal_label
 
 __all__ = ["QUANTITIES", "TOLERANCE_FACTOR", "SAFETY", "SMALLEST_RTOL", "LARGEST_RTOL", "Integration",
            "AccuracyEstimate", "AccuracyChoice", "estimate_accuracy", "choose_integration", "quantity_errors",
@@ -149,12 +153,26 @@ def _matched(a: SimulationResult, b: SimulationResult) -> tuple[np.ndarray, np.n
     return np.flatnonzero(same), best[same]
 
 
+def _columns(result: SimulationResult, signal: str, statistics: tuple[str, ...], n_agents: int,
+             channels: int) -> list[str]:
+    """The output labels of one quantity that a run kept: the agent signal of every agent it kept, and the
+    summary statistics of it (a run with a :class:`~afsmc_blocks.engines.record.Record` keeps only some)."""
+    labels = set(result.output_labels)
+    kept = [signal_label(i, signal, k) for i in range(1, n_agents + 1) for k in range(channels)
+            if signal_label(i, signal, k) in labels]
+    summary = [f"{name}[{k}]" for name in statistics for k in range(channels) if f"{name}[{k}]" in labels]
+    return kept + summary + [name for name in statistics if name in labels]
+
+
 def _series(network: Network, result: SimulationResult, rows: np.ndarray, weights: list[str]) -> dict:
-    agents = range(1, network.n_agents + 1)
-    index = {label: k for k, label in enumerate(result.state_labels)}
-    return {"positions": np.hstack([result.agent_signal(i, "x1")[rows] for i in agents]),
-            "sliding": np.hstack([result.agent_signal(i, "s")[rows] for i in agents]),
-            "weights": result.states[np.ix_(rows, [index[w] for w in weights])]}
+    index = {label: k for k, label in enumerate(result.output_labels)}
+    states = {label: k for k, label in enumerate(result.state_labels)}
+    n, channels = network.n_agents, len(network.reference)
+    positions = _columns(result, "x1", ("x1_mean", "x1_min", "x1_max"), n, channels)
+    sliding = _columns(result, "s", ("s_absmax",), n, channels)
+    return {"positions": result.outputs[np.ix_(rows, [index[c] for c in positions])],
+            "sliding": result.outputs[np.ix_(rows, [index[c] for c in sliding])],
+            "weights": result.states[np.ix_(rows, [states[w] for w in weights])]}
 
 
 def quantity_errors(network: Network, result: SimulationResult, companion: SimulationResult,
@@ -173,8 +191,9 @@ def quantity_errors(network: Network, result: SimulationResult, companion: Simul
     Returns
     -------
     dict
-        ``{"positions": e, "sliding": e, "weights": e}``; a quantity that one of the runs does not
-        record (e.g. the weights of a co-simulation) is left out.
+        ``{"positions": e, "sliding": e, "weights": e}`` over the columns both runs kept (agent
+        signals, and the summary statistics of ``x1`` and ``s`` of a run that kept them); a quantity
+        that one of the runs does not record (e.g. the weights of a co-simulation) is left out.
 
     Raises
     ------
@@ -188,7 +207,7 @@ def quantity_errors(network: Network, result: SimulationResult, companion: Simul
     weights = [w for w in _weight_labels(network) if w in shared]
     mine, theirs = _series(network, result, rows, weights), _series(network, companion, other, weights)
     return {q: factor * float(np.max(np.abs(mine[q] - theirs[q]), initial=0.0)) for q in QUANTITIES
-            if mine[q].size or q != "weights"}
+            if mine[q].size and mine[q].shape == theirs[q].shape}
 
 
 def _sample_subset(result: SimulationResult, rows: np.ndarray) -> SimulationResult:
@@ -209,15 +228,17 @@ def _metric_errors(metrics: dict, companion: dict, factor: float) -> dict:
     agents = {}
     for i, channels in metrics["agents"].items():
         row = []
-        for mine, theirs in zip(channels, companion["agents"][i]):
+        for mine, theirs in zip(channels, companion["agents"].get(i, [None] * len(channels))):
             if mine is None:
                 row.append(None)
                 continue
             other = theirs.as_dict() if theirs is not None else {}
             row.append({key: _difference(value, other.get(key), factor) for key, value in mine.as_dict().items()})
         agents[i] = row
-    sync = {key: _difference(getattr(metrics["sync"], key), getattr(companion["sync"], key), factor)
-            for key in ("ise", "final_error", "final_tracking")}
+    sync = {} if metrics["sync"] is None else {
+        key: _difference(getattr(metrics["sync"], key),
+                         None if companion["sync"] is None else getattr(companion["sync"], key), factor)
+        for key in ("ise", "final_error", "final_tracking")}
     return {"agents": agents, "sync": sync}
 
 
@@ -239,7 +260,7 @@ class AccuracyEstimate:
         ``{"positions": e, "sliding": e, "weights": e}``: the largest estimated error over the
         samples, agents and channels; None when there is no estimate (see :attr:`note`).
     metrics, companion_metrics : dict or None
-        :func:`~afsmc_blocks.report.network_metrics` of the run and of its companion.
+        :func:`~afsmc_blocks.report.run_metrics` of the run and of its companion.
     metric_errors : dict or None
         The estimated error of every metric: ``{"agents": {i: [{metric: e} or None]}, "sync":
         {"ise": e, "final_error": e, "final_tracking": e}}``; ``inf`` where the companion does not
@@ -325,19 +346,22 @@ def _unavailable(method: str, note: str) -> AccuracyEstimate:
     return AccuracyEstimate(method, None, None, 1.0, None, note=note)
 
 
-def _run_companion(network: Network, run: SimulationResult, settings: Integration) -> SimulationResult:
-    """The companion of ``run`` on the flat engine, sampled at the run's spacing and to its end.
+def _run_companion(network: Network, run: SimulationResult, settings: Integration,
+                   record: Record | None = None) -> SimulationResult:
+    """The companion of ``run`` on the flat engine, sampled at the run's spacing and to its end, keeping what the
+    run kept (``record``).
 
     A fixed-step companion at half the step then stores every other step (twice the run's stride), so
     the two share every sample time.
     """
     spacing = float(run.t[1] - run.t[0]) if len(run.t) > 1 else None
-    return simulate(network, float(run.t[-1]), engine="flat", output_step=spacing, **settings.options())
+    return simulate(network, float(run.t[-1]), engine="flat", output_step=spacing, record=record,
+                    **settings.options())
 
 
 def estimate_accuracy(network: Network, result: SimulationResult | None, integration: Integration, *,
-                      engine: str, metrics: dict | None = None, companion: SimulationResult | None = None
-                      ) -> AccuracyEstimate:
+                      engine: str, metrics: dict | None = None, companion: SimulationResult | None = None,
+                      record: Record | None = None) -> AccuracyEstimate:
     """Estimate the global error of a run from a companion run (see the module docstring).
 
     Parameters
@@ -351,10 +375,12 @@ def estimate_accuracy(network: Network, result: SimulationResult | None, integra
     engine : str
         The engine that made the run (``fmu``: the companion is the flat engine's RK4).
     metrics : dict, optional
-        The run's :func:`~afsmc_blocks.report.network_metrics` (computed when not given).
+        The run's :func:`~afsmc_blocks.report.run_metrics` (computed when not given).
     companion : SimulationResult, optional
         An existing companion run with the settings this function would choose (from
         :func:`choose_integration`), instead of a new one.
+    record : Record, optional
+        What the run kept (the companion keeps the same; the errors are over those columns).
 
     Returns
     -------
@@ -368,17 +394,17 @@ def estimate_accuracy(network: Network, result: SimulationResult | None, integra
     t0 = time.perf_counter()
     try:
         if companion is None:
-            companion = _run_companion(network, result, settings)
+            companion = _run_companion(network, result, settings, record)
     except SimulationDivergedError as exc:
         return replace(_unavailable(method, f"the companion run ({settings.describe()}) diverged where the run "
                                             f"did not ({exc}): the run's step or tolerance is too coarse to trust"),
                        companion=settings, factor=factor, seconds=time.perf_counter() - t0)
     errors = quantity_errors(network, result, companion, factor)
-    metrics = network_metrics(network, result) if metrics is None else metrics
+    metrics = run_metrics(network, result) if metrics is None else metrics
     rows, other = _matched(result, companion)
-    theirs = network_metrics(network, _sample_subset(companion, other))
+    theirs = run_metrics(network, _sample_subset(companion, other))
     if len(rows) != len(result.t):  # compare the metrics on the same samples
-        metrics = network_metrics(network, _sample_subset(result, rows))
+        metrics = run_metrics(network, _sample_subset(result, rows))
     return AccuracyEstimate(method, settings, companion.backend, factor, errors, metrics, theirs,
                             _metric_errors(metrics, theirs, factor), seconds=time.perf_counter() - t0)
 
@@ -419,15 +445,20 @@ class AccuracyChoice:
                 "limit": self.limit, "trials": self.trials}
 
 
-def _trial(network: Network, settings: Integration, t_final: float, output_step: float | None):
+def _trial(network: Network, settings: Integration, t_final: float, output_step: float | None,
+           record: Record | None = None):
     """A trial pair: the run at ``settings`` and its companion; the estimated error in the positions."""
     try:
-        run = simulate(network, t_final, engine="flat", output_step=output_step, **settings.options())
+        run = simulate(network, t_final, engine="flat", output_step=output_step, record=record, **settings.options())
         partner, factor, _ = _companion(settings, run.step, "flat")
-        twin = _run_companion(network, run, partner)
+        twin = _run_companion(network, run, partner, record)
     except SimulationDivergedError:
         return None, None, None
-    return quantity_errors(network, run, twin, factor)["positions"], run.step, twin
+    errors = quantity_errors(network, run, twin, factor)
+    if "positions" not in errors:
+        raise ValueError("simulation.accuracy is a target for the positions x1, and simulation.record keeps neither "
+                         "x1 nor the summary: add \"x1\" or \"summary\" to simulation.record")
+    return errors["positions"], run.step, twin
 
 
 def _proposal(settings: Integration, error: float | None, target: float, step: float | None,
@@ -460,7 +491,8 @@ def _proposal(settings: Integration, error: float | None, target: float, step: f
 
 
 def choose_integration(network: Network, start: Integration, target: float, *, t_final: float,
-                       output_step: float | None, max_steps: int | None = None) -> AccuracyChoice:
+                       output_step: float | None, max_steps: int | None = None,
+                       record: Record | None = None) -> AccuracyChoice:
     """The step (``rk4``) or the tolerances (adaptive) for a largest error ``target`` in the positions.
 
     Trial pairs run on the flat engine (see the module docstring): one at ``start``, the a-priori
@@ -481,6 +513,8 @@ def choose_integration(network: Network, start: Integration, target: float, *, t
         Spacing of the samples the errors are measured on.
     max_steps : int, optional
         ``rk4``: at most this many steps over the horizon (default :data:`afsmc_blocks.defaults.MAX_STEPS`).
+    record : Record, optional
+        What the trials keep (the run's record: the errors are over those columns).
 
     Returns
     -------
@@ -498,7 +532,7 @@ def choose_integration(network: Network, start: Integration, target: float, *, t
     trials, verified, limit, tried = [], [], None, None
     settings = start
     for attempt in range(2):
-        error, step, twin = _trial(network, settings, t_final, output_step)
+        error, step, twin = _trial(network, settings, t_final, output_step, record)
         trials.append({**settings.as_dict(), "step": step, "positions": error})
         tried = (settings, twin)
         if error is not None and error <= target:
@@ -524,7 +558,7 @@ def target_reached(estimate: AccuracyEstimate, target: float | None) -> bool | N
     estimate : AccuracyEstimate
     target : float or None
     """
-    if target is None or estimate.errors is None:
+    if target is None or estimate.errors is None or "positions" not in estimate.errors:
         return None
     return bool(estimate.errors["positions"] <= target)
 

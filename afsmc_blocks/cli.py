@@ -33,6 +33,8 @@ def _overrides(args) -> list[str]:
         extra.append(f'simulation.method="{args.method}"')
     if getattr(args, "accuracy", None) is not None:
         extra.append(f"simulation.accuracy={args.accuracy!r}")
+    if getattr(args, "threads", None) is not None:
+        extra.append(f"simulation.threads={args.threads}")
     return extra
 
 
@@ -247,6 +249,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="largest error wanted in the positions (overrides simulation.accuracy): the step (rk4, "
                           "at most simulation.dt) or the tolerances are chosen for it from trial runs; exit code 4 "
                           "when the run's own error estimate stays above it")
+    run.add_argument("--threads", type=int, metavar="N",
+                     help="threads of the flat engine's C backend (overrides simulation.threads; default: the cores; "
+                          "they pay from a few thousand agents on, with the same results for any N)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario key (dotted, TOML value; agents[k].initial.x for agent k), as a sweep "
                           "axis does; short forms: delay=T (= delay.T: every link, replacing delay.links), "

@@ -8,7 +8,8 @@ derives its ``[controller]`` section.
 
 from __future__ import annotations
 
-__all__ = ["DT", "HORIZON", "OUTPUT_STEP", "DELAY", "PADE_ORDER", "RTOL", "ATOL", "MAX_STEPS", "ACCURACY"]
+__all__ = ["DT", "HORIZON", "OUTPUT_STEP", "DELAY", "PADE_ORDER", "RTOL", "ATOL", "MAX_STEPS", "ACCURACY",
+           "RECORD_ALL_AGENTS"]
 
 #: Largest integration step (s) of the fixed-step engines, the FMUs' internal RK4 step and the
 #: co-simulation's communication step.
@@ -33,3 +34,6 @@ MAX_STEPS = 1_000_000
 #: converged reference (docs/accuracy.md); ``afsmc reproduce --engine blocks`` asks it of the
 #: scenarios whose default method is adaptive.
 ACCURACY = 1e-6
+#: A scenario run (``simulation.record = "auto"``) keeps every output and state up to this many agents, and the
+#: statistics over the agents (``"summary"``) beyond: 10^5 agents would otherwise store gigabytes per second.
+RECORD_ALL_AGENTS = 100

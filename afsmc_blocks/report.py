@@ -9,10 +9,11 @@ import numpy as np
 
 from .digits import format_measured
 from .engines import SimulationResult
-from .metrics import step_metrics, sync_metrics
+from .metrics import SyncMetrics, step_metrics, sync_metrics
 from .network import Network
+from .signals import signal_label
 
-__all__ = ["network_metrics", "format_metrics_table", "plot_network", "pyplot_for_files"]
+__all__ = ["network_metrics", "run_metrics", "format_metrics_table", "plot_network", "pyplot_for_files"]
 
 
 def network_metrics(network: Network, result: SimulationResult) -> dict:
@@ -45,6 +46,54 @@ _COLUMNS = (("rise(s)", "rise_time", ".3f"), ("t90(s)", "t90", ".3f"), ("OS(%)",
             ("US(%)", "undershoot_pct", ".3f"), ("settle(s)", "settling_time", ".3f"), ("IAE", "iae", ".4f"))
 
 
+def _kept_x1(network: Network, result: SimulationResult) -> list[int]:
+    """The agents whose ``x1`` the result kept (every channel)."""
+    labels = set(result.output_labels)
+    n = len(network.reference)
+    return [i for i in range(1, network.n_agents + 1)
+            if all(signal_label(i, "x1", k) in labels for k in range(n))]
+
+
+def _summary_sync(result: SimulationResult, reference, tol: float = 1e-2) -> SyncMetrics:
+    """The synchronisation metrics from the summary columns (``sync_error``, ``tracking_error``)."""
+    error, tracking = result["sync_error"], result["tracking_error"]
+    e2 = error**2
+    return SyncMetrics(error=error, ise=float(np.sum((e2[1:] + e2[:-1]) * np.diff(result.t)) / 2),
+                       final_error=float(error[-1]), final_tracking=float(tracking[-1]),
+                       holds=bool(error[-1] < tol and tracking[-1] < tol))
+
+
+def run_metrics(network: Network, result: SimulationResult) -> dict:
+    """:func:`network_metrics` of what a run kept: step metrics of the agents whose ``x1`` it kept, and the
+    synchronisation metrics from ``x1`` of every agent or, without it, from the summary (else None).
+
+    Parameters
+    ----------
+    network : Network
+    result : SimulationResult
+        A result with any :class:`~afsmc_blocks.engines.record.Record`.
+
+    Returns
+    -------
+    dict
+        ``{"agents": {i: [StepMetrics per channel]}, "sync": SyncMetrics or None}``.
+    """
+    kept = _kept_x1(network, result)
+    if len(kept) == network.n_agents:
+        return network_metrics(network, result)
+    ref = network.reference
+    agents = {}
+    for i in kept:
+        x1 = result.agent_signal(i, "x1")
+        agents[i] = [None if x1[0, k] == ref[k] else step_metrics(result.t, x1[:, k], ref[k]) for k in range(len(ref))]
+    sync = _summary_sync(result, ref) if "sync_error" in result.output_labels else None
+    return {"agents": agents, "sync": sync}
+
+
+#: Rows of the metric table printed (the rest are in metrics.json).
+_TABLE_ROWS = 60
+
+
 def format_metrics_table(metrics: dict, channel_names=None, errors: dict | None = None) -> str:
     """A plain-text table: one row per agent and channel.
 
@@ -71,7 +120,7 @@ def format_metrics_table(metrics: dict, channel_names=None, errors: dict | None 
             if m is None:
                 rows.append([str(agent), name, "(starts at the reference)"])
                 continue
-            errs = (errors["agents"][agent][k] if errors is not None else None) or {}
+            errs = ((errors or {}).get("agents", {}).get(agent) or [None] * len(channels))[k] or {}
             rows.append([str(agent), name, *[cell(getattr(m, key), errs.get(key), spec) for _, key, spec in _COLUMNS]])
     widths = [max([len(head[c]), *[len(r[c]) for r in rows if len(r) == len(head)]]) for c in range(len(head))]
     widths = [max(w, 3 if c < 2 else 8) for c, w in enumerate(widths)]
@@ -83,11 +132,16 @@ def format_metrics_table(metrics: dict, channel_names=None, errors: dict | None 
         else:
             lines.append(f"{r[0]:>{widths[0]}} {r[1]:>{widths[1]}}   {r[2]}")
     sync = metrics["sync"]
-    serr = errors["sync"] if errors is not None else {}
-    lines.append(f"sync: ISE = {cell(sync.ise, serr.get('ise'), '.5g')}, "
-                 f"E(t_f) = {cell(sync.final_error, serr.get('final_error'), '.3e')}, "
-                 f"max |x1 - x_d| at t_f = {cell(sync.final_tracking, serr.get('final_tracking'), '.3e')}, "
-                 f"holds = {sync.holds}")
+    if len(lines) > _TABLE_ROWS + 2:  # a large network: the first rows, then how many more
+        lines = lines[:_TABLE_ROWS + 2] + [f"... ({len(lines) - 2 - _TABLE_ROWS} more rows in metrics.json)"]
+    if sync is None:
+        lines.append("sync: not measured (the run kept neither x1 of every agent nor the summary)")
+    else:
+        serr = (errors or {}).get("sync") or {}
+        lines.append(f"sync: ISE = {cell(sync.ise, serr.get('ise'), '.5g')}, "
+                     f"E(t_f) = {cell(sync.final_error, serr.get('final_error'), '.3e')}, "
+                     f"max |x1 - x_d| at t_f = {cell(sync.final_tracking, serr.get('final_tracking'), '.3e')}, "
+                     f"holds = {sync.holds}")
     return "\n".join(lines)
 
 
@@ -118,9 +172,17 @@ def pyplot_for_files(out_dir) -> tuple[ModuleType, Path]:
     return plt, out
 
 
+#: Above this many agents, the consensus plot draws the summary's band rather than one curve per agent.
+_CURVES = 100
+
+
 def plot_network(network: Network, result: SimulationResult, out_dir, title: str = "",
                  channel_names=None) -> list[Path]:
-    """Consensus variables of every agent (one panel per channel) and E(t) on a log axis.
+    """Consensus variables of the agents (one panel per channel) and E(t) on a log axis.
+
+    With the summary of a large network (:mod:`afsmc_blocks.engines.record`), the first plot shows the
+    mean and the band between the smallest and largest ``x^1`` over the agents, and ``E(t)`` comes from
+    the summary; otherwise it shows one curve per agent whose ``x1`` the run kept.
 
     Parameters
     ----------
@@ -136,19 +198,29 @@ def plot_network(network: Network, result: SimulationResult, out_dir, title: str
     Returns
     -------
     list of Path
-        The files written.
+        The files written (``sync_error.png`` only when the run kept what E(t) needs).
     """
     plt, out = pyplot_for_files(out_dir)
     n = len(network.reference)
+    kept = _kept_x1(network, result)
+    summary = "sync_error" in result.output_labels
+    band = summary and (len(kept) > _CURVES or not kept)
     fig, axes = plt.subplots(n, 1, figsize=(7, 2.8 * n), sharex=True, squeeze=False)
     for k in range(n):
         ax = axes[k, 0]
-        for i in range(1, network.n_agents + 1):
-            ax.plot(result.t, result.agent_signal(i, "x1")[:, k], label=f"agent {i}" + (" (leader)" if i == 1 else ""))
+        if band:
+            ax.fill_between(result.t, result[f"x1_min[{k}]"], result[f"x1_max[{k}]"], alpha=0.3,
+                            label=f"min..max over {network.n_agents} agents")
+            ax.plot(result.t, result[f"x1_mean[{k}]"], label="mean")
+        else:
+            for i in kept[:_CURVES]:
+                ax.plot(result.t, result.agent_signal(i, "x1")[:, k],
+                        label=f"agent {i}" + (" (leader)" if i == 1 else ""))
         ax.axhline(network.reference[k], color="k", lw=0.8, ls="--", label="desired")
         ax.set_ylabel(f"$x^1$ [{channel_names[k] if channel_names else k}]")
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(loc="best", fontsize=8)
+    if len(kept) <= 20 or band:
+        axes[0, 0].legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("t (s)")
     fig.suptitle(title)
     fig.tight_layout()
@@ -156,10 +228,14 @@ def plot_network(network: Network, result: SimulationResult, out_dir, title: str
     fig.savefig(paths[0], dpi=120)
     plt.close(fig)
 
-    sync = sync_metrics(result.t, np.stack([result.agent_signal(i, "x1")
-                                            for i in range(1, network.n_agents + 1)]), network.reference)
+    if len(kept) == network.n_agents:
+        error = sync_metrics(result.t, np.stack([result.agent_signal(i, "x1") for i in kept]), network.reference).error
+    elif summary:
+        error = result["sync_error"]
+    else:
+        return paths
     fig, ax = plt.subplots(figsize=(7, 3))
-    ax.semilogy(result.t, np.maximum(sync.error, 1e-16))
+    ax.semilogy(result.t, np.maximum(error, 1e-16))
     ax.set_xlabel("t (s)")
     ax.set_ylabel("E(t)")
     ax.set_title("synchronisation error against the leader")

@@ -48,15 +48,17 @@ from typing import Any
 
 import numpy as np
 
-from .controllers import ADAPTIVE_SIGNS, PHI_MODES, VARIANTS, ControllerSettings, afsmc_controller
-from .defaults import DELAY, DT, HORIZON, OUTPUT_STEP
+from .controllers import ADAPTIVE_SIGNS, PHI_MODES, VARIANTS, AFSMCLaw, ControllerSettings, initial_controller_state
+from .defaults import DELAY, DT, HORIZON, OUTPUT_STEP, RECORD_ALL_AGENTS
 from .engines import METHODS, auto_engine, engine_names
+from .engines.record import RECORD_WORDS, Record
 from .errors import AFSMCError, SingularPhiError
 from .fuzzy import gaussian_basis
 from .graph import CommunicationGraph, graph_from_arrays, named_graph
 from .network import AgentSpec, Network, build_network
 from .plants import get_plant
 from .resources import DIAGRAMS_PACKAGE, packaged_folder
+from .signals import AGENT_SIGNALS
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "parse_scenario", "apply_overrides", "set_key", "check_key",
            "get_key", "key_parts", "canonical_key", "parse_value", "SHORT_FORMS", "find_scenario", "packaged_names",
@@ -92,7 +94,8 @@ SCHEMA: dict[str, Any] = {
     "delay": {"T": DELAY, "links": None},
     "controller": _controller_schema(),
     "simulation": {"horizon": HORIZON, "dt": DT, "output_step": OUTPUT_STEP, "engine": "auto", "method": "rk4",
-                   "rtol": None, "atol": None, "max_step": None, "accuracy": None, "max_steps": None},
+                    "rtol": None, "atol": None, "max_step": None, "accuracy": None, "max_steps": None,
+                    "record": "auto", "record_agents": None, "threads": None},
 }
 _AGENT_KEYS = ("initial", "parameters", "model_parameters")
 _LINK_KEYS = ("from", "to", "T")
@@ -137,6 +140,10 @@ class Scenario:
     max_steps : int or None
         With ``accuracy`` and ``rk4``: the most steps over the horizon it may choose (None:
         :data:`afsmc_blocks.defaults.MAX_STEPS`).
+    record : Record or None
+        What a run keeps (``simulation.record``, ``simulation.record_agents``); None: every output and state.
+    threads : int or None
+        Threads of the flat engine's C backend (``simulation.threads``; None: the cores).
     generated : bool
         True when the agents come from ``[generate]``.
     description : str
@@ -164,6 +171,8 @@ class Scenario:
     max_step: float | None = None
     accuracy: float | None = None
     max_steps: int | None = None
+    record: Record | None = None
+    threads: int | None = None
 
     @property
     def n_agents(self) -> int:
@@ -172,7 +181,7 @@ class Scenario:
 
     def resolved_engine(self) -> str:
         """The engine that runs the scenario (``auto``: :func:`afsmc_blocks.engines.auto_engine`)."""
-        return auto_engine(self.n_agents, self.method) if self.engine == "auto" else self.engine
+        return auto_engine(None, self.method) if self.engine == "auto" else self.engine
 
     def build(self) -> Network:
         """The network this scenario describes (exact delays)."""
@@ -269,9 +278,11 @@ def _agents(source: str, raw: dict, plant) -> tuple[list[dict], bool]:
     _check_keys(source, "generate.leader.", leader, names)
     rng = np.random.default_rng(seed)
     agents = [{"initial": dict(leader), "parameters": {}, "model_parameters": {}}]
-    for _ in range(count - 1):
-        initial = {k: float(rng.uniform(-abs(w), abs(w))) for k, w in spread.items()}
-        agents.append({"initial": initial, "parameters": {}, "model_parameters": {}})
+    # one draw per agent and spread key, agent by agent (the stream of one scalar draw after the other)
+    width = np.abs(np.array(list(spread.values()), dtype=float))
+    draws = rng.uniform(-width, width, size=(count - 1, len(width))).tolist() if len(width) else [[]] * (count - 1)
+    keys = list(spread)
+    agents += [{"initial": dict(zip(keys, row)), "parameters": {}, "model_parameters": {}} for row in draws]
     return agents, True
 
 
@@ -340,24 +351,78 @@ def _settings(source: str, raw: dict) -> ControllerSettings:
         adaptive_sign=_choice(source, "controller.adaptive_sign", c["adaptive_sign"], ADAPTIVE_SIGNS))
 
 
-def _check_phi_at_start(source: str, spec: AgentSpec, agent: int, settings: ControllerSettings) -> None:
-    """Phi must be invertible at the initial state, or the first step already fails.
+def _check_phi_at_start(source: str, agents: Sequence[AgentSpec], settings: ControllerSettings) -> None:
+    """Phi must be invertible at every agent's initial state, or the first step already fails.
 
-    The check evaluates the agent's own controller block (strict), so it is the same Phi
-    (per ``phi_mode``) that the simulation will use.
+    The check evaluates the agents' own law (strict, as a leader: Phi does not depend on the
+    neighbours), all agents at once, so it is the same Phi (per ``phi_mode``) that the simulation
+    will use; the first agent where it is singular is named.
     """
-    plant = spec.plant
-    pm = plant.parameter_vector(spec.model_parameters)
-    z0 = spec.initial_vector(agent)
-    block = afsmc_controller(plant, agent=agent, neighbours={}, pinning=1.0, reference=np.zeros(plant.n),
-                             settings=settings, model_parameters=spec.model_parameters)
-    block.strict = True
+    plant = agents[0].plant
+    N, n = len(agents), plant.n
+    made: dict = {}
+    columns = []
+    for spec in agents:
+        key = id(spec.model_parameters)
+        if key not in made:
+            made[key] = (spec.model_parameters, plant.parameter_vector(spec.model_parameters))
+        columns.append(made[key][1])
+    pm = np.stack(columns, axis=1)
+    z0 = np.stack([spec.initial_vector(k) for k, spec in enumerate(agents, start=1)], axis=1)
+    law = AFSMCLaw(plant, settings, agents=np.arange(1, N + 1), pinning=np.ones(N), in_degree=np.zeros(N),
+                   reference=np.zeros(n), p_model=pm)
+    x = np.asarray(plant.to_cascaded(z0, pm), dtype=float).reshape(4 * n, N).T
+    w = np.asarray(plant.measured(z0, pm), dtype=float).reshape(len(plant.measured_names), N).T
+    weights = initial_controller_state(n, settings)
+    half = len(weights) // 2
+    theta = np.broadcast_to(weights[:half].reshape(1, n, -1), (N, n, half // n))
+    xi = np.broadcast_to(weights[half:].reshape(1, n, -1), (N, n, half // n))
     try:
-        block.output(0.0, block.role.initial_state, np.concatenate([plant.to_cascaded(z0, pm), plant.measured(z0, pm)]))
+        own = law.own_terms(0.0, x, w)
+        sliding = law.sliding(0.0, own, np.zeros((N, 4, n)))
+        law.control(0.0, own, sliding, np.zeros((N, n)), theta, xi)
     except SingularPhiError as exc:
-        raise _fail(source, f"agents[{agent}]",
+        raise _fail(source, f"agents[{exc.agent}]",
                     f"Phi is singular at the initial state ({exc.cause}): the controller cannot act there; "
                     "change the initial state, the assumed parameters or controller.phi_mode") from None
+
+
+def _record(source: str, sim: Mapping, n_agents: int) -> Record | None:
+    """``simulation.record`` and ``simulation.record_agents`` as a :class:`Record` (None: everything).
+
+    ``auto`` keeps everything up to :data:`~afsmc_blocks.defaults.RECORD_ALL_AGENTS` agents and the summary
+    beyond; with ``record_agents`` it keeps those agents' signals and states (and the summary beyond that size).
+    """
+    value, chosen = sim["record"], sim["record_agents"]
+    agents = None
+    if chosen is not None:
+        if (not isinstance(chosen, list) or not chosen
+                or any(isinstance(a, bool) or not isinstance(a, int) for a in chosen)):
+            raise _fail(source, "simulation.record_agents",
+                        f"must be a non-empty list of agent numbers, got {chosen!r}")
+        outside = [a for a in chosen if not 1 <= a <= n_agents]
+        if outside:
+            raise _fail(source, "simulation.record_agents",
+                        f"agents {outside} do not exist: the network has {n_agents} agents (numbered from 1)")
+        if len(set(chosen)) != len(chosen):
+            raise _fail(source, "simulation.record_agents", f"lists an agent twice: {chosen}")
+        agents = tuple(chosen)
+    large = n_agents > RECORD_ALL_AGENTS
+    if value == "auto":
+        if agents is not None:
+            return Record(agents=agents, links=False, summary=large)
+        return Record.of("summary") if large else None
+    if isinstance(value, str) and value not in ("all", "summary"):
+        raise _fail(source, "simulation.record", f"'{value}' is not \"auto\", \"all\", \"summary\" or a list of "
+                                                 f"signals ({', '.join(AGENT_SIGNALS)}, and {', '.join(RECORD_WORDS)})")
+    if not isinstance(value, str | list) or (isinstance(value, list) and not all(isinstance(w, str) for w in value)):
+        raise _fail(source, "simulation.record", f"must be \"auto\", \"all\", \"summary\" or a list of signal "
+                                                 f"names, got {value!r}")
+    try:
+        record = Record.of(value, agents)
+    except ValueError as exc:
+        raise _fail(source, "simulation.record", str(exc)) from None
+    return None if record.everything else record
 
 
 def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
@@ -411,7 +476,6 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
             spec.initial_vector(k)
         except ValueError as exc:
             raise _fail(source, f"agents[{k}].initial", str(exc)) from None
-        _check_phi_at_start(source, spec, k, settings)
         agents.append(spec)
     graph = _graph(source, raw, len(agents))
     delay = _delay(source, raw, graph)
@@ -438,10 +502,17 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
                                                  f"'{engine}' steps with a fixed dt (set engine = \"flat\" or "
                                                  "\"auto\", or method = \"rk4\")")
     target = _accuracy(source, sim, method, engine)
+    record = _record(source, sim, len(agents))
+    threads = sim["threads"]
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise _fail(source, "simulation.threads", f"must be a whole number >= 1 (or left out: the cores), got "
+                                                  f"{threads!r}")
+    _check_phi_at_start(source, agents, settings)  # last: every other mistake is found without evaluating the law
     return Scenario(name=raw["name"], source=source, plant=plant.name, parameters=shared_true,
                     model_parameters=shared_model, agents=agents, graph=graph, delay=delay, settings=settings,
                     reference=reference, horizon=horizon, dt=dt, output_step=output_step, engine=engine,
-                    generated=generated, description=raw["description"], method=method, **tolerances, **target)
+                    generated=generated, description=raw["description"], method=method, record=record,
+                    threads=threads, **tolerances, **target)
 
 
 def _accuracy(source: str, sim: Mapping, method: str, engine: str) -> dict:

@@ -35,7 +35,7 @@ import numpy as np
 import afsmc_blocks
 from afsmc_blocks import simulate
 from afsmc_blocks.accuracy import QUANTITIES, Integration, estimate_accuracy, quantity_errors
-from afsmc_blocks.engines import SimulationResult, auto_engine
+from afsmc_blocks.engines import SimulationResult
 from afsmc_blocks.report import network_metrics
 from afsmc_blocks.scenario import load_scenario, packaged_names
 
@@ -74,7 +74,8 @@ def scenario_row(name: str, flat: bool) -> dict:
     reference, ref_cpu = _cpu(lambda: simulate(network, horizon, engine="flat", output_step=spacing, **REFERENCE))
     second = [simulate(network, horizon, engine="flat", dt=h, output_step=spacing) for h in SECOND_STEPS]
     check = _true(network, _richardson(*second), reference)
-    before_engine = "flat" if flat else auto_engine(scenario.n_agents, "rk4")
+    # the engine the defaults chose before the accuracy work: the block engine up to 10 agents
+    before_engine = "flat" if flat or scenario.n_agents > 10 else "blocks"
     before, before_cpu = _cpu(lambda: simulate(network, horizon, engine=before_engine, dt=scenario.dt,
                                                output_step=spacing))
     integration = Integration(scenario.method, scenario.dt, scenario.rtol, scenario.atol, scenario.max_step)

@@ -12,27 +12,26 @@ from __future__ import annotations
 import functools
 import importlib.metadata
 import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import control as ct
 import numpy as np
 
 from .. import defaults
 from ..errors import CompiledBackendError
 from ..network import Network
-from .blocks import diagram_start, run_blocks
-from .flat_adaptive import ADAPTIVE_METHODS, run_flat_adaptive
-from .flat_c import run_flat_c
-from .flat_numpy import run_flat_numpy
+from .flat_adaptive import ADAPTIVE_METHODS
 from .grid import check_horizon
 from .kernel import compiler
+from .memory import check_memory, diagram_bytes
 from .options import RunOptions
+from .record import Record, select
 from .result import SimulationResult
 from .stiff import IMPLICIT_METHODS, run_stiff, stiff_reason
 
 __all__ = ["simulate", "simulate_flat", "Engine", "register_engine", "engine_names", "auto_engine", "ENTRY_POINTS",
-           "BACKENDS", "METHODS", "IMPLICIT_METHODS", "AUTO_FLAT_AGENTS", "resolve_backend"]
+           "BACKENDS", "METHODS", "IMPLICIT_METHODS", "resolve_backend"]
 
 #: The entry-point group through which other packages register engines (an :class:`Engine` object).
 ENTRY_POINTS = "afsmc_blocks.engines"
@@ -42,8 +41,6 @@ BACKENDS = ("auto", "numpy", "c")
 #: :func:`simulate` also takes :data:`IMPLICIT_METHODS` (the block engine's, for stiff diagrams without exact delays).
 METHODS = ("rk4", *ADAPTIVE_METHODS)
 _ALL_METHODS = (*METHODS, *IMPLICIT_METHODS)
-#: ``engine="auto"`` runs the flat engine from this many agents on (and for every adaptive method).
-AUTO_FLAT_AGENTS = 11
 
 
 @dataclass(frozen=True)
@@ -65,6 +62,9 @@ class Engine:
         ``unsupported(network) -> str or None``: why it cannot run a network (None: it can).
     takes_diagram : bool
         It runs a bare ``ct.InterconnectedSystem`` too.
+    records : bool
+        It keeps only what ``options.record`` asks for; for an engine that does not,
+        :func:`simulate` cuts its full result down (:func:`~afsmc_blocks.engines.record.select`).
     """
 
     name: str
@@ -73,6 +73,7 @@ class Engine:
     backend: str | None = None
     unsupported: Callable = lambda network: None
     takes_diagram: bool = False
+    records: bool = False
 
 
 def _pade_reason(network) -> str | None:
@@ -87,12 +88,44 @@ def _compiled_reason(network) -> str | None:
     return reason
 
 
+def _run_blocks(model, t_final: float, options: RunOptions) -> SimulationResult:
+    from .blocks import run_blocks  # python-control: imported when the block engine runs
+
+    return run_blocks(*model, t_final, options)
+
+
+def _run_flat_c(network, t_final: float, options: RunOptions) -> SimulationResult:
+    from .flat_c import run_flat_c
+
+    return run_flat_c(network, t_final, options)
+
+
+def _run_flat_adaptive(network, t_final: float, options: RunOptions) -> SimulationResult:
+    from .flat_adaptive import run_flat_adaptive
+
+    return run_flat_adaptive(network, t_final, options)
+
+
+def _run_flat_numpy(network, t_final: float, options: RunOptions) -> SimulationResult:
+    from .flat_numpy import run_flat_numpy
+
+    return run_flat_numpy(network, t_final, options)
+
+
+def _is_diagram(model) -> bool:
+    """A python-control interconnected system (python-control is not imported to find out: a diagram exists only
+    if it was)."""
+    ct = sys.modules.get("control")
+    return ct is not None and isinstance(model, ct.InterconnectedSystem)
+
+
 _REGISTRY: list[Engine] = [
-    Engine("blocks", lambda model, t, options: run_blocks(*model, t, options), takes_diagram=True),
+    Engine("blocks", _run_blocks, takes_diagram=True),
     Engine("blocks", run_stiff, methods=IMPLICIT_METHODS, unsupported=stiff_reason, takes_diagram=True),
-    Engine("flat", run_flat_c, backend="c", unsupported=_compiled_reason),
-    Engine("flat", run_flat_adaptive, methods=ADAPTIVE_METHODS, backend="c", unsupported=_compiled_reason),
-    Engine("flat", run_flat_numpy, backend="numpy"),
+    Engine("flat", _run_flat_c, backend="c", unsupported=_compiled_reason, records=True),
+    Engine("flat", _run_flat_adaptive, methods=ADAPTIVE_METHODS, backend="c", unsupported=_compiled_reason,
+           records=True),
+    Engine("flat", _run_flat_numpy, backend="numpy"),
 ]
 _PLUGINS_LOADED = [False]
 
@@ -136,18 +169,29 @@ def engine_names() -> tuple[str, ...]:
     return tuple(dict.fromkeys(names))
 
 
-def auto_engine(n_agents: int, method: str) -> str:
-    """What ``engine="auto"`` means: the flat engine for :data:`AUTO_FLAT_AGENTS` agents or more and for an
-    adaptive method, else the block engine.
+def auto_engine(model=None, method: str = "rk4") -> str:
+    """What ``engine="auto"`` means: the flat engine for every network that :func:`~afsmc_blocks.network.build_network`
+    wired (any number of agents, exact or Padé links, rk4 and the adaptive methods; C when gcc is installed, else
+    numpy), the block engine for anything else (a bare diagram, a network whose blocks were replaced, e.g. by
+    FMUs, or an implicit method).
 
     Parameters
     ----------
-    n_agents : int
-        Agents in the network.
-    method : str
-        The integration method.
+    model : Network or control.InterconnectedSystem, optional
+        What is to run; None stands for a network from ``build_network`` (a scenario's, before it is built).
+    method : str, default "rk4"
+        The integration method (:data:`IMPLICIT_METHODS` run on the block engine only).
+
+    Returns
+    -------
+    str
+        ``flat`` or ``blocks``.
     """
-    return "flat" if n_agents >= AUTO_FLAT_AGENTS or method in ADAPTIVE_METHODS else "blocks"
+    if method in IMPLICIT_METHODS:
+        return "blocks"
+    if model is None or (isinstance(model, Network) and model.derived_blocks):
+        return "flat"
+    return "blocks"
 
 
 def _options(method: str, rtol, atol, max_step, output_step) -> None:
@@ -238,7 +282,8 @@ def resolve_backend(network: Network, backend: str = "auto", method: str = "rk4"
 def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk4", backend: str = "auto",
              dt: float | None = None, x0=None, output_step: float | None = None, progress: bool = False,
              consistent_start: bool | None = None, rtol: float | None = None, atol: float | None = None,
-             max_step: float | None = None) -> SimulationResult:
+             max_step: float | None = None, record: Record | None = None,
+             threads: int | None = None) -> SimulationResult:
     """Simulate a network (or any closed diagram) with exact transport delays.
 
     Parameters
@@ -251,7 +296,9 @@ def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk
     t_final : float
         Horizon in seconds.
     engine : str, default "blocks"
-        ``blocks`` evaluates the diagram block by block, as built (any diagram, the reference);
+        ``blocks`` evaluates the diagram block by block, as built (any diagram, the reference; the
+        default here because it runs everything :func:`simulate` takes, where the scenario files and
+        ``afsmc`` default to ``auto``);
         ``flat`` runs the same network as one vectorised right-hand side (numpy or generated C;
         needs a Network); ``auto`` is :func:`auto_engine`; ``fmu`` (registered by
         :mod:`afsmc_blocks.fmi`) co-simulates every agent as an FMU with communication step ``dt``.
@@ -288,6 +335,14 @@ def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk
         (default :data:`afsmc_blocks.defaults.RTOL`, :data:`~afsmc_blocks.defaults.ATOL`).
     max_step : float, optional
         Largest step of an adaptive method (it never exceeds the shortest positive delay).
+    record : Record, optional
+        What the result keeps (:class:`~afsmc_blocks.engines.record.Record`: some agent signals, some
+        agents, the links, the states, statistics over the agents); default every output and state.
+        The compiled engines store only that; the others run in full and are cut down to it.
+    threads : int, optional
+        Threads of the flat engine's C backend (default: the cores this process may use, or
+        ``$OMP_NUM_THREADS``); they pay from a few thousand agents on, and the results are
+        bit-identical for any number. Other engines run on one thread.
 
     Returns
     -------
@@ -302,6 +357,9 @@ def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk
         If the delays have no common step (fixed-step methods).
     CompiledBackendError
         For ``backend="c"`` (or an adaptive method) on a network it does not support, or without a C compiler.
+    MemoryEstimateError
+        When the run would not fit in the memory available (:mod:`afsmc_blocks.engines.memory`): nothing is
+        allocated, and the message gives the estimate.
     ValueError
         For an unknown engine, method or backend, a combination of them that does not exist, a bad
         horizon or step, or an ``x0`` of the wrong size.
@@ -315,24 +373,39 @@ def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk
     >>> result.t.round(3).tolist(), result.output_labels[0]
     ([0.0, 0.05, 0.1], 'agent1_x1[0]')
     """
-    if not isinstance(model, Network | ct.InterconnectedSystem):
+    if not (isinstance(model, Network) or _is_diagram(model)):
         raise TypeError("simulate() takes a Network from build_network or a ct.InterconnectedSystem, "
                         f"got {type(model).__name__}")
     dt = defaults.DT if dt is None else dt
     check_horizon(t_final, dt)
     _options(method, rtol, atol, max_step, output_step)
     if engine == "auto":
-        engine = auto_engine(model.n_agents if isinstance(model, Network) else 0, method)
+        engine = auto_engine(model, method)
     chosen = _resolve(model, engine, backend, method)
+    if record is not None and not isinstance(record, Record):
+        raise TypeError(f"record must be a Record (afsmc_blocks.engines.record), got {type(record).__name__}")
+    if record is not None and isinstance(model, Network):
+        record.check_agents(model.n_agents)
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise ValueError(f"threads must be a whole number >= 1, got {threads!r}")
     options = RunOptions(dt=float(dt), method=method, backend=chosen.backend,
                          x0=None if x0 is None else np.asarray(x0, dtype=float), output_step=output_step,
                          progress=progress, consistent_start=consistent_start, rtol=rtol, atol=atol,
-                         max_step=max_step)
+                         max_step=max_step, record=record, threads=threads)
     if chosen.takes_diagram:
+        from .blocks import diagram_start
+
+        if isinstance(model, Network) and not model.has_system:
+            check_memory(diagram_bytes(model), f"the block engine's diagram of {model.n_agents} agents",
+                         advice="run the flat engine (engine=\"flat\", the default of afsmc) instead")
         system = model.system if isinstance(model, Network) else model
         start = model.initial_state() if isinstance(model, Network) else diagram_start(system)
-        return chosen.run((system, start), float(t_final), options)
-    return chosen.run(model, float(t_final), options)
+        result = chosen.run((system, start), float(t_final), options)
+    else:
+        result = chosen.run(model, float(t_final), options)
+    if chosen.records or record is None or not isinstance(model, Network):
+        return result
+    return select(result, record, model.n_agents, model.reference)
 
 
 def simulate_flat(network: Network, t_final: float, **options) -> SimulationResult:

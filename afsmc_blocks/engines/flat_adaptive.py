@@ -48,7 +48,9 @@ from .driver import Samples, chunk_planner, drive
 from .flat_model import FlatNetwork
 from .grid import sample_grid
 from .kernel import LONG, P_DOUBLE, P_LONG, KernelNetwork
+from .memory import check_memory, run_bytes
 from .options import RunOptions, initial_vector
+from .record import RecordPlan, plan_record
 from .result import SimulationResult
 
 __all__ = ["EmbeddedPair", "PAIRS", "ADAPTIVE_METHODS", "breakpoints", "AdaptiveRun", "run_flat_adaptive"]
@@ -258,16 +260,24 @@ class _Taps:
         link_ftap = np.full(len(delay), -1, dtype=LONG)
 
         def xtap(row: int, D: float) -> int:
-            return xtaps.setdefault((row, D), len(xtaps))
+            key = (row, D)
+            if key not in xtaps:
+                xtaps[key] = len(xtaps)
+            return xtaps[key]
 
-        for link in np.flatnonzero(delay > 0):
-            j, T = int(sender[link]), float(delay[link])
+        # the incoming links of every agent, in link order (O(N + L), not a scan of the links per link)
+        by_receiver = np.argsort(receiver, kind="stable")
+        into_ptr = np.concatenate([[0], np.cumsum(np.bincount(receiver, minlength=int(max(
+            receiver.max(initial=-1), sender.max(initial=-1)) + 1)))])
+        senders, delays, weights = sender.tolist(), delay.tolist(), weight.tolist()
+        for link in np.flatnonzero(delay > 0).tolist():
+            j, T = senders[link], delays[link]
             if (j, T) not in ftaps:
                 ftaps[(j, T)] = len(ftaps)
                 own.append(xtap(j, T))
-                for into_j in np.flatnonzero(receiver == j):  # what j received at t - T, in link order
-                    in_xtap.append(xtap(int(sender[into_j]), T + float(delay[into_j])))
-                    in_weight.append(float(weight[into_j]))
+                for into_j in by_receiver[into_ptr[j]:into_ptr[j + 1]].tolist():  # what j received at t - T
+                    in_xtap.append(xtap(senders[into_j], T + delays[into_j]))
+                    in_weight.append(weights[into_j])
                 in_ptr.append(len(in_xtap))
             link_ftap[link] = ftaps[(j, T)]
         keys = list(xtaps)
@@ -293,6 +303,10 @@ class AdaptiveRun:
         Largest step (it is also capped at the shortest positive delay).
     sample_times : ndarray
         Ascending, from 0; the last one is the horizon.
+    plan : RecordPlan, optional
+        What a sample keeps (default everything).
+    threads : int, optional
+        Threads of the kernel (default: :func:`~afsmc_blocks.engines.kernel.default_threads`).
 
     Attributes
     ----------
@@ -301,13 +315,16 @@ class AdaptiveRun:
     """
 
     def __init__(self, model: FlatNetwork, method: str, *, rtol: float, atol: float, first_step: float,
-                 max_step: float, sample_times: np.ndarray):
+                 max_step: float, sample_times: np.ndarray, plan: RecordPlan | None = None,
+                 threads: int | None = None):
         pair = PAIRS[method]
         t_final = float(sample_times[-1])
-        self.compiled = compiled = KernelNetwork(model, first_step, 1)
-        net, n, N, S = compiled.net, model.n, model.n_agents, len(model.state_labels)
+        self.compiled = compiled = KernelNetwork(model, first_step, 1, plan=plan, threads=threads)
+        plan = compiled.plan
+        net, n, N, S = compiled.net, model.n, model.n_agents, model.n_states
         taps = _Taps.of(model.sender, model.receiver, model.delay, model.weight)
         self.taps = taps
+        compiled.flags(max(len(taps.xtap_row), len(taps.ftap_row)))
         plant_states = np.zeros(N, dtype=LONG)
         for g in model.groups:
             plant_states[g.rows] = np.asarray(g.z.index).reshape(len(g.rows), -1).shape[1]
@@ -350,8 +367,8 @@ class AdaptiveRun:
             setattr(self.ad, name, values.ctypes.data_as(pointer))
         self.library = compiled.kernel.library
         self.t_out = np.zeros(len(sample_times))
-        self.y_out = np.zeros((len(sample_times), len(model.output_labels)))
-        self.x_out = np.zeros((len(sample_times), S))
+        self.y_out = np.zeros((len(sample_times), plan.n_outputs))
+        self.x_out = np.zeros((len(sample_times), plan.n_states))
 
     def __del__(self):
         library = getattr(self, "library", None)
@@ -371,9 +388,9 @@ class AdaptiveRun:
             model.check(t, self.arrays["xn"])
             k = int(self.compiled.info[3])
             raise SimulationDivergedError(
-                t, model.owners[k][1],
+                t, model.owner(k)[1],
                 f"the adaptive step fell below 1e-10 s (rtol = {self.ad.rtol:g}, atol = {self.ad.atol:g}) with the "
-                f"largest error in {model.state_labels[k]} = {X[k]:.6g}: the states are blowing up, a plant is at "
+                f"largest error in {model.state_label(k)} = {X[k]:.6g}: the states are blowing up, a plant is at "
                 "the edge of its domain, or the network is too stiff for an explicit method")
         if code == 5:
             raise MemoryError("the adaptive delay history could not grow (out of memory)")
@@ -432,12 +449,15 @@ def run_flat_adaptive(network: Network, t_final: float, options: RunOptions) -> 
     """
     model = FlatNetwork(network, None)
     model.check_layout(network)
-    X, _ = initial_vector(len(model.state_labels), model.initial_state, options)
+    X, _ = initial_vector(model.n_states, model.initial_state, options)
     first_step, method = float(options.dt), options.method
     times = sample_grid(t_final, options.output_step if options.output_step is not None else first_step)
+    plan = plan_record(model, options.record)
+    check_memory(run_bytes(model, plan, len(times), method=method), "this run")
     run = AdaptiveRun(model, method, rtol=defaults.RTOL if options.rtol is None else options.rtol,
                       atol=defaults.ATOL if options.atol is None else options.atol, first_step=first_step,
-                      max_step=math.inf if options.max_step is None else options.max_step, sample_times=times)
+                      max_step=math.inf if options.max_step is None else options.max_step, sample_times=times,
+                      plan=plan, threads=options.threads)
     run.start(X)
     tick = first_step  # the progress bar's unit: one `dt` of simulated time
     ticks = max(1, math.ceil(t_final / tick - 1e-9))
@@ -459,6 +479,6 @@ def run_flat_adaptive(network: Network, t_final: float, options: RunOptions) -> 
     k = run.samples
     accepted, rejected, evaluations = run.counts
     samples = Samples(run.t_out[:k], run.y_out[:k], run.x_out[:k], interrupted, evaluations)
-    return samples.result(model.output_labels, model.state_labels, run.t / max(accepted, 1),
+    return samples.result(plan.output_labels, plan.state_labels, run.t / max(accepted, 1),
                           rhs_evaluations=evaluations, history_bytes=run.history_bytes, backend="c", method=method,
                           steps=accepted, rejected_steps=rejected, engine="flat")

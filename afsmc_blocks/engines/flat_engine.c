@@ -23,11 +23,36 @@
  * links close no algebraic loop on any graph. Errors are found in the order numpy finds them:
  * agents in the order of the numpy engine's groups, and within an evaluation the checks of
  * own_terms, sliding and control in turn.
+ *
+ * Threads (OpenMP, when the kernel is compiled with -fopenmp): the loops over agents, links, taps and
+ * states run on net->threads threads in networks of at least AFSMC_THREAD_MIN agents. Every item is
+ * computed by the same operations whichever thread takes it, each agent sums its incoming links in
+ * link order, the checks record a flag per item and the first flagged item in evaluation order is
+ * reported, and the summary is summed by one thread: the results are bit-identical to one thread.
  */
 
 #include <math.h>
 
+/* the four vector updates of the RK4 step run on the kernel's threads too (see PARALLEL below) */
+#define AFSMC_RK4_PARALLEL AFSMC_PRAGMA(omp parallel for schedule(dynamic, 4096) num_threads(afsmc_rk4_threads) \
+                                        if (afsmc_rk4_threads > 1))
+#define AFSMC_PRAGMA(x) _Pragma(#x)
+/* Networks of fewer agents, and loops of fewer items, run on one thread (waking the threads of a parallel loop
+ * costs tens of microseconds, an evaluation of 2000 agents about a millisecond). */
+#define AFSMC_THREAD_MIN 2048
+static int afsmc_rk4_threads = 1;  /* the threads of the RK4 step's vector updates (set per run) */
+
 #include "afsmc_rk4.h"
+
+/* A loop over `count` items on the network's threads when there are enough of them, else a plain loop:
+ * PARALLEL(net, count) for (...) { ... } */
+#define PARALLEL(net, count) \
+    AFSMC_PRAGMA(omp parallel for schedule(dynamic, 256) num_threads((net)->threads) \
+                 if ((net)->threads > 1 && (net)->N >= AFSMC_THREAD_MIN && (count) >= AFSMC_THREAD_MIN))
+/* the same, for a loop that sets `var` when any item is bad */
+#define PARALLEL_ANY(net, count, var) \
+    AFSMC_PRAGMA(omp parallel for schedule(dynamic, 4096) num_threads((net)->threads) reduction(|| : var) \
+                 if ((net)->threads > 1 && (net)->N >= AFSMC_THREAD_MIN && (count) >= AFSMC_THREAD_MIN))
 
 /* Max and Min of the generated code: fmax and fmin (the non-NaN argument wins) without a library call */
 static inline double afsmc_max(double a, double b) { return (a > b || b != b) ? a : b; }
@@ -64,6 +89,14 @@ typedef struct {
     long w_x, w_w, w_terms, w_sh, w_packet, w_R, w_Rs, w_u, w_e, w_ds;
     const double **dl;  /* (L) what each link delivers in the current evaluation */
     double *k1, *k2, *k3, *k4, *xs;  /* (n_state) each */
+    /* what a sample keeps (engines/record.py): the outputs at rec_out of the full row (all of them when rec_out
+     * is NULL), the summary over the agents after them (when summary is set), the states at rec_state (all when
+     * NULL); row is the full output row (n_out_full) when outputs are picked */
+    long n_out_full, n_rec_out, n_rec_state, summary;
+    const long *rec_out, *rec_state;
+    double *row;
+    long threads;  /* threads of the loops (1: none) */
+    unsigned char *flag;  /* (max(N, L, taps)) the checks' flag of each item of a parallel loop */
 } Net;
 
 enum { OK = 0, NONFINITE_SIGNALS = 1, SINGULAR_PHI = 2, BAD_STATE = 3 };
@@ -86,6 +119,7 @@ static int all_finite(const double *v, long count) {
  * link at the start), else the ring's packet of m steps earlier at the same stage. */
 static void deliver(Net *net, long step, int stage, int current) {
     const long size = 5 * net->n, now = step % net->ring_len;
+    PARALLEL(net, net->L)
     for (long l = 0; l < net->L; l++) {
         long m = net->link_steps[l];
         if (current || m == 0) {
@@ -108,48 +142,59 @@ static void receive(const Net *net, long i, long first, long count, double *rest
     }
 }
 
+/* the first flagged item of flag[0 .. count), or -1 */
+static long first_flag(const unsigned char *flag, long count) {
+    for (long q = 0; q < count; q++)
+        if (flag[q]) return q;
+    return -1;
+}
+
 /* The network's derivative at (t, X) into xdot, with what every link delivers already in net->dl. */
 static int evaluate(Net *net, double t, const double *X, double *xdot, double *info) {
-    const long n = net->n;
+    const long n = net->n, N = net->N;
+    unsigned char *flag = net->flag;
+    long bad;
     /* own terms: x, w, f1, Jf, Phi; the x-parts of every packet */
-    for (long q = 0; q < net->N; q++) {
+    PARALLEL(net, N)
+    for (long q = 0; q < N; q++) {
         long i = net->order[q];
         const Kind *K = &KINDS[net->kind[i]];
         double *a = net->work + i * net->ws;
         const double *pm = net->prm + net->prm_off[i];
         K->own(X + net->z_off[i], pm, a + net->w_x, a + net->w_w, a + net->w_terms, a + net->w_sh);
-        if (!all_finite(a + net->w_x, 4 * n) || !all_finite(a + net->w_w, K->m))
-            return fail(info, NONFINITE_SIGNALS, t, i);
+        flag[q] = !all_finite(a + net->w_x, 4 * n) || !all_finite(a + net->w_w, K->m);
         double *packet = a + net->w_packet;
         for (long k = 0; k < 2 * n; k++) packet[k] = a[net->w_x + k];
         for (long k = 0; k < 2 * n; k++) packet[2 * n + k] = a[net->w_terms + k];
     }
-    /* received x-parts, then s */
-    for (long q = 0; q < net->N; q++) {
+    if ((bad = first_flag(flag, N)) >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[bad]);
+    /* received x-parts, then s (slide writes the s part of the packets, receive reads their x-parts) */
+    PARALLEL(net, N)
+    for (long q = 0; q < N; q++) {
         long i = net->order[q];
         double *a = net->work + i * net->ws;
         receive(net, i, 0, 4 * n, a + net->w_R);
-        if (!all_finite(a + net->w_R, 4 * n)) return fail(info, NONFINITE_SIGNALS, t, i);
+        flag[q] = !all_finite(a + net->w_R, 4 * n);
+        if (flag[q]) continue;
         const Kind *K = &KINDS[net->kind[i]];
         const double *g = net->prm + net->prm_off[i] + 2 * K->np;
         K->slide(a + net->w_x, a + net->w_terms, a + net->w_R, g, a + net->w_packet + 4 * n, a + net->w_e);
     }
-    /* received s, then the control and the derivatives, group by group */
-    for (long q = 0; q < net->N; q++) {
-        long i = net->order[q];
-        receive(net, i, 4 * n, n, net->work + i * net->ws + net->w_Rs);
-    }
+    if ((bad = first_flag(flag, N)) >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[bad]);
+    /* received s, then the control and the derivatives, group by group: the checks of a group's inputs come
+     * before its control (flag 1: non-finite inputs, 2: singular Phi), as the numpy engine makes them */
     for (long grp = 0; grp < net->n_groups; grp++) {
-        for (long q = net->group_ptr[grp]; q < net->group_ptr[grp + 1]; q++) {
-            long i = net->order[q];
-            const Kind *K = &KINDS[net->kind[i]];
-            if (!all_finite(net->work + i * net->ws + net->w_Rs, n) || !all_finite(X + net->c_off[i], K->nc))
-                return fail(info, NONFINITE_SIGNALS, t, i);
-        }
-        for (long q = net->group_ptr[grp]; q < net->group_ptr[grp + 1]; q++) {
+        const long first = net->group_ptr[grp], count = net->group_ptr[grp + 1] - first;
+        PARALLEL(net, count)
+        for (long q = first; q < first + count; q++) {
             long i = net->order[q];
             const Kind *K = &KINDS[net->kind[i]];
             double *a = net->work + i * net->ws;
+            receive(net, i, 4 * n, n, a + net->w_Rs);
+            if (!all_finite(a + net->w_Rs, n) || !all_finite(X + net->c_off[i], K->nc)) {
+                flag[q - first] = 1;
+                continue;
+            }
             const double *pm = net->prm + net->prm_off[i], *pt = pm + K->np, *g = pm + 2 * K->np;
             double tol = g[8 + n];
             double *ds = a + net->w_ds;
@@ -157,12 +202,21 @@ static int evaluate(Net *net, double t, const double *X, double *xdot, double *i
                        a + net->w_u, xdot + net->c_off[i], ds);
             double scale = 1.0;  /* max |Phi_ij| ** n */
             for (long k = 0; k < n; k++) scale *= ds[1];
-            if (!isfinite(ds[0]) || fabs(ds[0]) <= tol * scale) {
-                info[3] = ds[0];
-                for (long k = 0; k < 4 * n; k++) info[4 + k] = a[net->w_x + k];
-                return fail(info, SINGULAR_PHI, t, i);
-            }
+            flag[q - first] = !isfinite(ds[0]) || fabs(ds[0]) <= tol * scale ? 2 : 0;
+            if (flag[q - first]) continue;
             K->dyn(X + net->z_off[i], a + net->w_u, pt, pm, a + net->w_sh, xdot + net->z_off[i]);
+        }
+        long singular = -1;
+        for (long q = 0; q < count; q++) {
+            if (flag[q] == 1) return fail(info, NONFINITE_SIGNALS, t, net->order[first + q]);
+            if (flag[q] == 2 && singular < 0) singular = q;
+        }
+        if (singular >= 0) {
+            long i = net->order[first + singular];
+            const double *a = net->work + i * net->ws;
+            info[3] = a[net->w_ds];
+            for (long k = 0; k < 4 * n; k++) info[4 + k] = a[net->w_x + k];
+            return fail(info, SINGULAR_PHI, t, i);
         }
     }
     return OK;
@@ -171,6 +225,7 @@ static int evaluate(Net *net, double t, const double *X, double *xdot, double *i
 static void record(Net *net, long step, int stage) {
     long size = 5 * net->n;
     double *row = net->ring + ((step % net->ring_len) * 4 + stage) * net->n_senders * size;
+    PARALLEL(net, net->n_senders)
     for (long slot = 0; slot < net->n_senders; slot++) {
         const double *packet = net->work + net->slot_row[slot] * net->ws + net->w_packet;
         for (long k = 0; k < size; k++) row[slot * size + k] = packet[k];
@@ -198,12 +253,67 @@ static void sample(const Net *net, double *y) {
     }
 }
 
+/* The summary of engines/record.py over all agents, from the last evaluation: x1 mean, min and max per channel,
+ * E = (sum_{i > 1} ||x1_i - x1_1||^2)^(1/2), max_i ||x1_i - x_d||_inf, max |u| and max |s|. Agents in row order. */
+static void summarise(const Net *net, double *out) {
+    const long n = net->n, N = net->N;
+    double *mean = out, *low = out + n, *high = out + 2 * n;
+    double e2 = 0.0, track = 0.0, umax = 0.0, smax = 0.0;
+    const double *first = net->work + net->w_x;
+    for (long k = 0; k < n; k++) {
+        mean[k] = 0.0;
+        low[k] = INFINITY;
+        high[k] = -INFINITY;
+    }
+    for (long i = 0; i < N; i++) {
+        const double *a = net->work + i * net->ws;
+        const double *g = net->prm + net->prm_off[i] + 2 * KINDS[net->kind[i]].np;  /* gains, then x_d */
+        for (long k = 0; k < n; k++) {
+            double v = a[net->w_x + k], d = v - first[k], r = fabs(v - g[6 + k]);
+            double u = fabs(a[net->w_u + k]), s = fabs(a[net->w_packet + 4 * n + k]);
+            mean[k] += v;
+            if (v < low[k]) low[k] = v;
+            if (v > high[k]) high[k] = v;
+            if (i > 0) e2 += d * d;
+            if (r > track) track = r;
+            if (u > umax) umax = u;
+            if (s > smax) smax = s;
+        }
+    }
+    for (long k = 0; k < n; k++) mean[k] /= (double)N;
+    out[3 * n] = sqrt(e2);
+    out[3 * n + 1] = track;
+    out[3 * n + 2] = umax;
+    out[3 * n + 3] = smax;
+}
+
+/* One stored sample from the last evaluation: the kept outputs and the summary into y, the kept states of X into x. */
+static void store(const Net *net, const double *X, double *y, double *x) {
+    if (net->rec_out == 0) {
+        sample(net, y);
+    } else if (net->n_rec_out > 0) {
+        sample(net, net->row);
+        for (long k = 0; k < net->n_rec_out; k++) y[k] = net->row[net->rec_out[k]];
+    }
+    if (net->summary) summarise(net, y + net->n_rec_out);
+    if (net->rec_state == 0) {
+        for (long k = 0; k < net->n_state; k++) x[k] = X[k];
+    } else {
+        for (long k = 0; k < net->n_rec_state; k++) x[k] = X[net->rec_state[k]];
+    }
+}
+
 /* a non-finite state or a plant outside its domain (the caller finds which, as numpy does) */
 static int diverged(const Net *net, const double *X) {
-    if (!all_finite(X, net->n_state)) return 1;
+    int bad = 0;
+    PARALLEL_ANY(net, net->n_state, bad)
+    for (long k = 0; k < net->n_state; k++)
+        if (!isfinite(X[k])) bad = 1;
+    if (bad) return 1;
+    PARALLEL_ANY(net, net->N, bad)
     for (long i = 0; i < net->N; i++)
-        if (KINDS[net->kind[i]].domain(X + net->z_off[i])) return 1;
-    return 0;
+        if (KINDS[net->kind[i]].domain(X + net->z_off[i])) bad = 1;
+    return bad;
 }
 
 /* The t = 0 packets with every link delivering the current packet; they fill the whole ring
@@ -235,10 +345,9 @@ static int step_stage(void *context, int stage, double tau, const double *x, dou
     if ((code = evaluate(net, c->t + tau, x, dx, c->info)) != OK) return code;
     record(net, c->step, stage);
     if (stage == 0 && c->step % net->stride == 0) {
-        long r = c->progress[1], S = net->n_state;
+        long r = c->progress[1];
         c->t_out[r] = c->t;
-        sample(net, c->y_out + r * c->n_out);
-        for (long k = 0; k < S; k++) c->x_out[r * S + k] = x[k];
+        store(net, x, c->y_out + r * c->n_out, c->x_out + r * net->n_rec_state);
         c->progress[1] = r + 1;
     }
     return OK;
@@ -254,6 +363,7 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
     const double h = net->h;
     StepStages stages = {net, 0, 0.0, info, t_out, y_out, x_out, n_out, progress};
     int code;
+    afsmc_rk4_threads = net->N >= AFSMC_THREAD_MIN ? (int)net->threads : 1;
     for (long step = n0; step < n1; step++) {
         double t = (double)step * h;
         progress[0] = step;
@@ -274,8 +384,7 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
         if ((code = evaluate(net, t, X, net->k1, info)) != OK) return code;
         long r = progress[1];
         t_out[r] = t;
-        sample(net, y_out + r * n_out);
-        for (long k = 0; k < S; k++) x_out[r * S + k] = X[k];
+        store(net, X, y_out + r * n_out, x_out + r * net->n_rec_state);
         progress[1] = r + 1;
     }
     return OK;
@@ -388,6 +497,7 @@ static int ring_push(Adaptive *ad, double t, double h, const double *X, const do
     ad->ht[q] = t;
     ad->hh[q] = h;
     double *e = ad->hd + q * W;
+    PARALLEL(net, ad->n_hist)
     for (long s = 0; s < ad->n_hist; s++) {
         const long off = net->z_off[ad->hist_row[s]], nz = ad->hist_nz[s], at = ad->hist_off[s];
         for (long k = 0; k < nz; k++) {
@@ -430,10 +540,14 @@ static void history_state(const Adaptive *ad, long slot, double tau, double *z) 
  * link read its f-tap, or the current packet for T = 0). */
 static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
     const long n = net->n, size = 5 * n;
+    unsigned char *flag = net->flag;
+    long bad;
+    PARALLEL(net, ad->n_xtap)
     for (long q = 0; q < ad->n_xtap; q++) {
         double tau = t - ad->xtap_delay[q];
         long row = ad->xtap_row[q];
         double *b = ad->xtap_buf + q * ad->xw;
+        flag[q] = 0;
         if (tau <= 0.0) {  /* P(0), which the packet at t = 0 equals */
             for (long k = 0; k < 4 * n; k++) b[ad->x_xpart + k] = ad->p0[row * size + k];
             continue;
@@ -441,14 +555,16 @@ static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
         const Kind *K = &KINDS[net->kind[row]];
         history_state(ad, ad->row_hist[row], tau, b + ad->x_z);
         K->own(b + ad->x_z, net->prm + net->prm_off[row], b + ad->x_x, b + ad->x_w, b + ad->x_terms, b + ad->x_sh);
-        if (!all_finite(b + ad->x_x, 4 * n) || !all_finite(b + ad->x_w, K->m))
-            return fail(info, NONFINITE_SIGNALS, t, row);
+        flag[q] = !all_finite(b + ad->x_x, 4 * n) || !all_finite(b + ad->x_w, K->m);
         for (long k = 0; k < 2 * n; k++) b[ad->x_xpart + k] = b[ad->x_x + k];
         for (long k = 0; k < 2 * n; k++) b[ad->x_xpart + 2 * n + k] = b[ad->x_terms + k];
     }
+    if ((bad = first_flag(flag, ad->n_xtap)) >= 0) return fail(info, NONFINITE_SIGNALS, t, ad->xtap_row[bad]);
+    PARALLEL(net, ad->n_ftap)
     for (long f = 0; f < ad->n_ftap; f++) {
         long row = ad->ftap_row[f];
         double *p = ad->ftap_buf + f * (13 * n), *R = p + 5 * n, *e = p + 9 * n;
+        flag[f] = 0;
         if (t - ad->ftap_delay[f] <= 0.0) {
             for (long k = 0; k < size; k++) p[k] = ad->p0[row * size + k];
             continue;
@@ -461,17 +577,20 @@ static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
             double a = ad->ftap_in_weight[q];
             for (long k = 0; k < 4 * n; k++) R[k] += a * x[k];
         }
-        if (!all_finite(R, 4 * n)) return fail(info, NONFINITE_SIGNALS, t, row);
+        flag[f] = !all_finite(R, 4 * n);
+        if (flag[f]) continue;
         const Kind *K = &KINDS[net->kind[row]];
         const double *g = net->prm + net->prm_off[row] + 2 * K->np;
         K->slide(own + ad->x_x, own + ad->x_terms, R, g, p + 4 * n, e);
     }
+    if ((bad = first_flag(flag, ad->n_ftap)) >= 0) return fail(info, NONFINITE_SIGNALS, t, ad->ftap_row[bad]);
     return OK;
 }
 
 /* Where each link reads its packet from after the start, for the whole run: its f-tap, or for T = 0 the
  * sender's current packet (deliver_history refills both buffers at every evaluation). */
 static void point_links(Net *net, const Adaptive *ad) {
+    PARALLEL(net, net->L)
     for (long l = 0; l < net->L; l++) {
         long f = ad->link_ftap[l];
         net->dl[l] = f < 0 ? net->work + net->link_sender[l] * net->ws + net->w_packet
@@ -489,8 +608,7 @@ static void write_sample(const Net *net, Adaptive *ad, double t, const double *X
                          long n_out, double *x_out, long *progress) {
     long r = progress[1];
     t_out[r] = t;
-    sample(net, y_out + r * n_out);
-    for (long k = 0; k < net->n_state; k++) x_out[r * net->n_state + k] = X[k];
+    store(net, X, y_out + r * n_out, x_out + r * net->n_rec_state);
     progress[1] = r + 1;
     ad->sample_next++;
 }
@@ -504,6 +622,7 @@ int afsmc_adaptive_start(Net *net, Adaptive *ad, const double *X, double *t_out,
     ad->evaluations++;
     int code = evaluate(net, 0.0, X, ad->K, info);
     if (code != OK) return code;
+    PARALLEL(net, net->N)
     for (long i = 0; i < net->N; i++)
         for (long k = 0; k < size; k++) ad->p0[i * size + k] = net->work[i * net->ws + net->w_packet + k];
     ad->t = 0.0;
@@ -535,11 +654,14 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         for (long j = 1; j < M && failed == OK; j++) {
             const double *a = ad->A + j * M;
             double *restrict xs = j == M - 1 ? xn : ad->xq;
-            for (long k = 0; k < S; k++) xs[k] = X[k];
-            for (long i = 0; i < j; i++) {
-                const double c = h * a[i], *restrict Ki = K + i * S;
-                if (c != 0.0)
-                    for (long k = 0; k < S; k++) xs[k] += c * Ki[k];
+            PARALLEL(net, S)
+            for (long k = 0; k < S; k++) {  /* X + h sum_i a_ji K_i, the terms in the order of i */
+                double v = X[k];
+                for (long i = 0; i < j; i++) {
+                    const double c = h * a[i];
+                    if (c != 0.0) v += c * K[i * S + k];
+                }
+                xs[k] = v;
             }
             double tj = lands && j == M - 1 ? bp : t + ad->C[j] * h;
             failed = evaluate_at(net, ad, tj, xs, K + j * S, info);
@@ -547,17 +669,19 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         double err = 0.0;
         long worst = 0;
         if (failed == OK) {
-            double *restrict ev = ad->dq;  /* the error estimate h sum_i E_i k_i */
-            for (long k = 0; k < S; k++) ev[k] = 0.0;
-            for (long i = 0; i < M; i++) {
-                const double c = h * ad->E[i], *restrict Ki = K + i * S;
-                if (c != 0.0)
-                    for (long k = 0; k < S; k++) ev[k] += c * Ki[k];
-            }
+            double *restrict ev = ad->dq;  /* the error estimate h sum_i E_i k_i, then its ratio to the tolerance */
+            PARALLEL(net, S)
             for (long k = 0; k < S; k++) {
-                double scale = ad->atol + ad->rtol * fmax(fabs(X[k]), fabs(xn[k]));
-                double r = fabs(ev[k]) / scale;
-                if (r != r) {  /* NaN: reject */
+                double v = 0.0;
+                for (long i = 0; i < M; i++) {
+                    const double c = h * ad->E[i];
+                    if (c != 0.0) v += c * K[i * S + k];
+                }
+                ev[k] = fabs(v) / (ad->atol + ad->rtol * fmax(fabs(X[k]), fabs(xn[k])));
+            }
+            for (long k = 0; k < S; k++) {  /* the largest ratio, first of equals; the first NaN rejects */
+                double r = ev[k];
+                if (r != r) {
                     err = r, worst = k;
                     break;
                 }
@@ -587,6 +711,7 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
                 for (long k = 0; k < S; k++) ad->xq[k] = xn[k];
             } else {
                 const double theta = (ts - t) / (t_new - t);
+                PARALLEL(net, S)
                 for (long k = 0; k < S; k++) {
                     double acc = 0.0;
                     for (long j = ad->deg - 1; j >= 0; j--) {

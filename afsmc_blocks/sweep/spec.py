@@ -77,9 +77,10 @@ ACCURACY_COLUMNS = ("positions_err", "sliding_err", "weights_err")
 
 _TOP_KEYS = ("name", "description", "scenario", "fixed", "grid", "random", "report")
 _REPORT_KEYS = ("metric", "plots")
-# keys that are not axes: identity, free text, tables of tables, and the engine (sweeps run the flat one)
+# keys that are not axes: identity, free text, tables of tables, the engine (sweeps run the flat one) and what a run
+# keeps (a point keeps x1 of every agent, which its metrics need)
 _NOT_AXES = ("name", "description", "agents", "delay.links", "graph.adjacency", "graph.pinning", "simulation.engine",
-             "controller.fuzzy.centres")
+             "controller.fuzzy.centres", "simulation.record", "simulation.record_agents", "simulation.threads")
 _NORMAL_KEYS = ("distribution", "mean", "std", "relative")
 _UNIFORM_KEYS = ("distribution", "low", "high", "relative")
 _RANGE_KEYS = ("start", "stop", "num", "log")
@@ -269,8 +270,8 @@ def _canonical_axis(source: str, where: str, key: str, known: list[str], base: M
     if canonical in known:
         return canonical
     if canonical in _NOT_AXES:
-        raise _fail(source, f"{where}.{key}", "cannot be swept (sweeps always run the flat engine; per-link "
-                    "delays, adjacency and names are set in the base scenario)")
+        raise _fail(source, f"{where}.{key}", "cannot be swept (sweeps always run the flat engine and keep x1 of "
+                    "every agent for the metrics; per-link delays, adjacency and names are set in the base scenario)")
     raise _fail(source, f"{where}.{key}", f"unknown axis{_did_you_mean(canonical, known)} (an axis is a scenario key "
                 "as `afsmc run --set` spells it, e.g. delay.T, controller.c1, plant.parameters.Ix)")
 
@@ -345,7 +346,7 @@ def _nominal(base: Mapping, key: str) -> Any:
             return _nominal(base, f"plant.{parts[-2]}.{parts[-1]}")
         if parts[-2] == "model_parameters":  # assumed parameters default to the true ones
             return _nominal(base, f"plant.parameters.{parts[-1]}")
-        return plant.definition.parameters.get(parts[-1])
+        return plant.default_parameters.get(parts[-1])
     if parts[-2] in ("initial", "spread", "leader"):
         return 0.0
     return get_key(SCHEMA, key)
