@@ -18,7 +18,7 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from .defaults import ATOL, RTOL
+from .defaults import ATOL, MAX_STEPS, RECORD_ALL_AGENTS, RTOL
 from .plants import PLANT_NAMES
 from .scenario import SCHEMA, SHORT_FORMS
 
@@ -90,17 +90,30 @@ MEANINGS: dict[str, str] = {
     "simulation.dt": "Largest integration step in seconds; the fixed step used divides every delay. With an "
                      "adaptive method: the first step tried.",
     "simulation.output_step": "Spacing of the recorded samples in seconds (at least ``dt``).",
-    "simulation.engine": "``auto`` (the flat engine for more than ten agents or an adaptive method, else the block "
-                         "engine), ``blocks`` (the python-control diagram block by block), ``flat`` (one vectorised "
-                         "right-hand side, in C when gcc is there) or ``fmu`` (every agent co-simulated as an FMU).",
-    "simulation.method": "``rk4`` (fixed step ``dt``, the reference) or the flat engine's error-controlled "
-                         "``bs23`` or ``dopri5``.",
+    "simulation.engine": "``auto`` (the flat engine for every network, in C when gcc is there; the block engine for "
+                         "the implicit methods), ``blocks`` (the python-control diagram block by block, the "
+                         "reference), ``flat`` (one vectorised right-hand side) or ``fmu`` (every agent co-simulated "
+                         "as an FMU).",
+    "simulation.method": "``rk4`` (fixed step ``dt``), the flat engine's error-controlled ``bs23`` or ``dopri5``, or "
+                         "the block engine's implicit ``bdf`` or ``radau`` (stiff diagrams without exact delays).",
     "simulation.rtol": f"Relative tolerance of an adaptive method's local error (only with ``bs23`` or ``dopri5``; "
                        f"default {RTOL:g}).",
     "simulation.atol": f"Absolute tolerance of an adaptive method's local error (only with ``bs23`` or ``dopri5``; "
                        f"default {ATOL:g}).",
     "simulation.max_step": "Largest step of an adaptive method in seconds (it never exceeds the shortest positive "
                            "delay).",
+    "simulation.accuracy": "The largest error wanted in the positions ``x^1``: the step (``rk4``, at most ``dt``) or "
+                           "the tolerances are chosen for it from trial runs, and a run whose own error estimate "
+                           "stays above it exits with code 4 (docs/accuracy.md).",
+    "simulation.max_steps": f"With ``accuracy`` and ``rk4``: the most fixed steps over the horizon it may choose "
+                            f"(default {MAX_STEPS:,}).",
+    "simulation.record": f"What a run keeps: ``auto`` (everything up to {RECORD_ALL_AGENTS} agents, the summary "
+                         "beyond), ``all``, ``summary`` (mean, min and max of ``x1``, E(t), the tracking error, the "
+                         "largest ``|u|`` and ``|s|`` over the agents), or a list of agent signals (``x1``, ``s``, "
+                         "``u``, ...) and the words ``states``, ``links``, ``summary``.",
+    "simulation.record_agents": "The agents (numbered from 1) whose signals and states are kept; default all.",
+    "simulation.threads": "Threads of the flat engine's C backend (default: the cores, or ``$OMP_NUM_THREADS``); "
+                          "the results are bit-identical for any number.",
 }
 
 

@@ -60,6 +60,10 @@ EXAMPLES = {
     "simulation.rtol": (1e-6, {"simulation.method": "bs23"}),
     "simulation.atol": (1e-8, {"simulation.method": "bs23"}),
     "simulation.max_step": (0.01, {"simulation.method": "dopri5"}),
+    "simulation.accuracy": (1e-6, {}),
+    "simulation.max_steps": (10_000, {"simulation.accuracy": 1e-6}),
+    "simulation.record_agents": ([1, 3], {}),
+    "simulation.threads": (1, {}),
 }
 
 
