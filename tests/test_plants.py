@@ -220,3 +220,56 @@ def test_callables_vectorise_over_an_agent_axis(name):
     us = RNG.normal(size=(7, plant.n))
     np.testing.assert_allclose(plant.dynamics(zs.T, us.T, pv, pv).T,
                                [plant.dynamics(z, u, pv, pv) for z, u in zip(zs, us)], rtol=1e-15)
+
+
+# ---------------------------------------------------------------- parameter domains
+@pytest.mark.parametrize("name", ["rip", "quadrotor", "inertia_wheel", "tora", "cartpole"])
+def test_every_parameter_of_a_shipped_plant_has_a_domain_holding_its_default(name):
+    header = get_plant(name).header
+    assert set(header.parameter_domains) == set(header.parameters)
+    for key, value in header.parameters.items():
+        assert header.parameter_domains[key].contains(value), key
+        assert header.parameter_problem(key, value) is None
+    assert get_plant(name).definition.parameter_domains == header.parameter_domains  # built from the header
+
+
+#: Parameters whose domain ends where the controller loses its authority: Phi(0) = df1/dx3 g vanishes (or is
+#: undefined) at the bound, and is a finite non-zero number at the default.
+_PHI_BOUNDS = [("rip", "l1"), ("rip", "grav"), ("tora", "e_rotor"), ("tora", "k_spring"), ("cartpole", "l_pole"),
+               ("cartpole", "grav"), ("inertia_wheel", "grav")]
+
+
+@pytest.mark.parametrize("name,key", _PHI_BOUNDS)
+def test_a_domain_bound_is_where_phi_vanishes(name, key):
+    plant = get_plant(name)
+    definition = plant.definition
+    at_origin = {symbol: 0 for symbol in definition.x}
+    values = {sp.Symbol(k): v for k, v in plant.default_parameters.items()}
+    phi = sp.Matrix(plant.Phi).subs(at_origin)
+    nominal = complex(phi.subs(values)[0, 0])
+    assert np.isfinite(nominal) and abs(nominal) > 1e-6
+    bound = plant.header.parameter_domains[key].low
+    at_bound = sp.limit(phi[0, 0].subs({s: v for s, v in values.items() if s.name != key}), sp.Symbol(key), bound,
+                        dir="+")
+    assert at_bound == 0 or not at_bound.is_finite
+    assert plant.header.parameter_problem(key, bound) is not None
+
+
+def test_a_value_outside_the_domain_is_named_with_plant_parameter_value_and_domain():
+    header = get_plant("cartpole").header
+    assert header.parameter_problem("m_pole", -0.1) == (
+        "m_pole = -0.1 is not a possible value of the cartpole's m_pole (the pole's mass, kg): it must be > 0")
+    assert header.parameter_problem("J_pole", 0.0) is None  # >= 0: a point mass on a massless rod
+    assert "must be >= 0" in header.parameter_problem("J_pole", -1e-9)
+    assert "must be > 0" in header.parameter_problem("grav", float("nan"))
+
+
+def test_a_header_refuses_a_default_outside_its_domain_and_a_domain_of_no_parameter():
+    from afsmc_blocks.plants import PlantHeader
+    from afsmc_blocks.plants.parameter_domains import positive
+
+    names = {"name": "toy", "states": ("q", "p"), "inputs": ("u",), "cascaded": ("x1", "x2", "x3", "x4")}
+    with pytest.raises(ValueError, match="toy': the default m = -1.0 is not a possible value"):
+        PlantHeader(parameters={"m": -1.0}, parameter_domains={"m": positive("a mass")}, **names)
+    with pytest.raises(ValueError, match="parameter_domains names 'k', which is not a parameter"):
+        PlantHeader(parameters={"m": 1.0}, parameter_domains={"k": positive("a stiffness")}, **names)

@@ -8,11 +8,12 @@ from .base import DomainBound, Plant, PlantDefinition, PlantHeader, derive, deri
 from .block import plant_block, plant_output_names
 from .cartpole_model import CARTPOLE_PARAMETERS, cartpole
 from .inertia_wheel_model import INERTIA_WHEEL_FUZZY_SCALE, INERTIA_WHEEL_GAMMA, INERTIA_WHEEL_PARAMETERS, inertia_wheel
+from .parameter_domains import ParameterDomain
 from .quadrotor_model import QUADROTOR_PARAMETERS, quadrotor
 from .rip_model import RIP_PARAMETERS, rip
 from .tora_model import TORA_GAMMA, TORA_PARAMETERS, tora
 
-__all__ = ["Plant", "PlantDefinition", "PlantHeader", "DomainBound", "derive", "derive_on_demand",
+__all__ = ["Plant", "PlantDefinition", "PlantHeader", "DomainBound", "ParameterDomain", "derive", "derive_on_demand",
            "rip", "quadrotor", "inertia_wheel", "tora",
            "cartpole", "RIP_PARAMETERS", "QUADROTOR_PARAMETERS", "INERTIA_WHEEL_PARAMETERS", "TORA_PARAMETERS",
            "CARTPOLE_PARAMETERS", "INERTIA_WHEEL_GAMMA", "INERTIA_WHEEL_FUZZY_SCALE", "TORA_GAMMA", "get_plant",

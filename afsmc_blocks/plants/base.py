@@ -36,12 +36,13 @@ import numpy as np
 from ..fingerprint import digest, module_source, source_digest
 from ..lambdify import cached_numpy_function
 from ..units import UnitError, parse_unit
+from .parameter_domains import ParameterDomain
 
 if TYPE_CHECKING:
     import sympy as sp
 
 __all__ = ["PlantDefinition", "PlantHeader", "Plant", "derive", "derive_on_demand", "DomainBound",
-           "parameter_symbols", "FUNCTION_NAMES"]
+           "ParameterDomain", "parameter_symbols", "FUNCTION_NAMES"]
 
 #: The numpy callables of a plant (each a method of :class:`Plant`, and a name for :meth:`Plant.evaluate_complex`).
 FUNCTION_NAMES = ("dynamics", "to_cascaded", "from_cascaded", "measured", "cascaded_rhs", "controller_terms",
@@ -107,6 +108,9 @@ class PlantDefinition:
         Strings as :func:`afsmc_blocks.units.parse_unit` reads them (``"rad/s"``, ``"kg.m2"``,
         ``"1"`` for dimensionless). Optional, but the shipped plants give every symbol one; an
         exported FMU carries them.
+    parameter_domains : Mapping[str, ParameterDomain]
+        Where each parameter has a physical meaning, by name (see :class:`PlantHeader`). Optional (a
+        parameter without one takes any finite value), but the shipped plants give every parameter one.
     """
 
     name: str
@@ -124,6 +128,7 @@ class PlantDefinition:
     z_of_x: sp.Matrix | None = None
     domain: tuple[DomainBound, ...] = ()
     units: Mapping[str, str] = field(default_factory=dict)
+    parameter_domains: Mapping[str, ParameterDomain] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -154,6 +159,9 @@ class PlantHeader:
         Unit of each symbol by name (see :class:`PlantDefinition`).
     invertible : bool
         The definition has the inverse map ``z_of_x``.
+    parameter_domains : Mapping[str, ParameterDomain]
+        The domain of each parameter by name (masses, lengths, inertias and gravity ``> 0``, ...): true
+        and assumed values outside are refused (:meth:`parameter_problem`). Every default lies inside.
     """
 
     name: str
@@ -165,6 +173,7 @@ class PlantHeader:
     domain: tuple[DomainBound, ...] = ()
     units: Mapping[str, str] = field(default_factory=dict)
     invertible: bool = False
+    parameter_domains: Mapping[str, ParameterDomain] = field(default_factory=dict)
 
     def __post_init__(self):
         for name in ("states", "inputs", "cascaded", "measured", "domain"):
@@ -186,6 +195,50 @@ class PlantHeader:
                 parse_unit(unit)
             except UnitError as exc:
                 raise UnitError(f"plant '{self.name}', symbol '{name}': {exc}") from None
+        self._check_parameter_domains()
+
+    def _check_parameter_domains(self) -> None:
+        if not isinstance(self.parameter_domains, Mapping):
+            raise TypeError(f"plant '{self.name}': parameter_domains must be a mapping parameter name -> "
+                            "ParameterDomain")
+        for name, domain in self.parameter_domains.items():
+            if name not in self.parameters:
+                raise ValueError(f"plant '{self.name}': parameter_domains names '{name}', which is not a parameter "
+                                 f"of the plant (parameters: {', '.join(self.parameters)})")
+            if not isinstance(domain, ParameterDomain):
+                raise TypeError(f"plant '{self.name}': the domain of '{name}' must be a ParameterDomain, got "
+                                f"{domain!r}")
+        for name, value in self.parameters.items():
+            problem = self.parameter_problem(name, value)
+            if problem is not None:
+                raise ValueError(f"plant '{self.name}': the default {problem}")
+
+    def parameter_problem(self, name: str, value: float) -> str | None:
+        """What is wrong with ``value`` for parameter ``name`` (None: it lies in the parameter's domain).
+
+        Parameters
+        ----------
+        name : str
+            A parameter of the plant.
+        value : float
+            The value to check.
+
+        Returns
+        -------
+        str or None
+            E.g. ``"m_pole = -0.1 is not a possible value of the cartpole's m_pole (the pole's mass, kg): it must
+            be > 0"``.
+        """
+        domain = self.parameter_domains.get(name)
+        if domain is None:
+            return None if np.isfinite(value) else f"{name} = {value} is not a finite number"
+        if domain.contains(value):
+            return None
+        unit = self.units.get(name)
+        what = f"{domain.what}, {unit}" if unit and unit != "1" else domain.what
+        why = f" ({domain.why})" if domain.why else ""
+        return (f"{name} = {float(value)!r} is not a possible value of the {self.name}'s {name} ({what}): it must be "
+                f"{domain.text}{why}")
 
     @property
     def unit_names(self) -> list[str]:
@@ -204,7 +257,7 @@ class PlantHeader:
         return cls(name=d.name, parameters=dict(d.parameters), states=tuple(str(v) for v in d.z),
                    inputs=tuple(str(v) for v in d.u), cascaded=tuple(str(v) for v in d.x),
                    measured=tuple(str(v) for v in d.w), domain=tuple(d.domain), units=dict(d.units),
-                   invertible=d.z_of_x is not None)
+                   invertible=d.z_of_x is not None, parameter_domains=dict(d.parameter_domains))
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ from __future__ import annotations
 import math
 
 from .base import DomainBound, Plant, PlantDefinition, PlantHeader, derive_on_demand, parameter_symbols
+from .parameter_domains import nonnegative, positive
 
 __all__ = ["cartpole", "CARTPOLE_PARAMETERS"]
 
@@ -57,6 +58,12 @@ _HEADER = PlantHeader(
     cascaded=("x1", "x2", "x3", "x4"),
     domain=(DomainBound("theta", math.pi / 2, "the pole is horizontal: sec(theta) is unbounded "
                         "and Phi = df1/dx3 g vanishes"),),
+    parameter_domains={
+        "M_cart": positive("the cart's mass"), "m_pole": positive("the pole's mass"),
+        "l_pole": positive("the distance from the pivot to the pole's centre of mass",
+                           "at 0 the pole has no lever and L = (m l^2 + J)/(m l) is infinite"),
+        "J_pole": nonnegative("the pole's inertia about its centre of mass"),
+        "grav": positive("the gravitational acceleration", "the pole is inverted against gravity")},
     units={"x": "m", "xdot": "m/s", "theta": "rad", "thetadot": "rad/s", "F": "N",
            "x1": "m", "x2": "m/s", "x3": "rad", "x4": "rad/s",
            "M_cart": "kg", "m_pole": "kg", "l_pole": "m", "J_pole": "kg.m2", "grav": "m/s2"},
@@ -94,6 +101,7 @@ def _definition() -> PlantDefinition:
         z_of_x=sp.Matrix([x1 - L * sp.asinh(sp.tan(x3)), x2 - L * x4 / sp.cos(x3), x3, x4]),
         domain=_HEADER.domain,
         units=_HEADER.units,
+        parameter_domains=_HEADER.parameter_domains,
     )
 
 

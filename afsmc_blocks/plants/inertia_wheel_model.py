@@ -48,6 +48,7 @@ from __future__ import annotations
 import math
 
 from .base import DomainBound, Plant, PlantDefinition, PlantHeader, derive_on_demand, parameter_symbols
+from .parameter_domains import nonnegative, positive
 
 __all__ = ["inertia_wheel", "INERTIA_WHEEL_PARAMETERS", "INERTIA_WHEEL_GAMMA", "INERTIA_WHEEL_FUZZY_SCALE"]
 
@@ -64,6 +65,13 @@ _HEADER = PlantHeader(
     name="inertia_wheel", parameters=INERTIA_WHEEL_PARAMETERS, states=("q1", "p1", "q2", "p2"), inputs=("tau",),
     cascaded=("x1", "x2", "x3", "x4"),
     domain=(DomainBound("q1", math.pi / 2, "the pendulum is horizontal: df1/dx3 and Phi vanish"),),
+    parameter_domains={
+        "m1": positive("the pendulum's mass"),
+        "lc1": positive("the distance from the pivot to the pendulum's centre of mass"),
+        "I1": nonnegative("the pendulum's inertia about its centre of mass"),
+        "m2": positive("the wheel's mass"), "l1": positive("the distance from the pivot to the wheel's axis"),
+        "I2": positive("the wheel's inertia", "the wheel's torque acts through it; the inverse map divides by it"),
+        "grav": positive("the gravitational acceleration", "the pendulum is inverted against gravity")},
     units={"q1": "rad", "p1": "rad/s", "q2": "rad", "p2": "rad/s", "tau": "N.m",
            "x1": "rad", "x2": "rad/s", "x3": "rad", "x4": "rad/s",
            "m1": "kg", "lc1": "m", "I1": "kg.m2", "m2": "kg", "l1": "m", "I2": "kg.m2", "grav": "m/s2"},
@@ -99,6 +107,7 @@ def _definition() -> PlantDefinition:
         z_of_x=sp.Matrix([x3, x4, (x1 - x3) * d11 / I2, (x2 - x4) * d11 / I2]),
         domain=_HEADER.domain,
         units=_HEADER.units,
+        parameter_domains=_HEADER.parameter_domains,
     )
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 from .base import DomainBound, Plant, PlantDefinition, PlantHeader, derive_on_demand, parameter_symbols
+from .parameter_domains import nonnegative, positive, real
 
 __all__ = ["quadrotor", "QUADROTOR_PARAMETERS"]
 
@@ -33,6 +34,17 @@ _HEADER = PlantHeader(
         DomainBound("phi", math.pi / 2, "roll past 90 degrees: thrust cannot hold altitude"),
         DomainBound("theta", math.pi / 2, "pitch past 90 degrees: thrust cannot hold altitude"),
     ),
+    parameter_domains={
+        "m": positive("the quadrotor's mass"), "Ix": positive("the inertia about x"),
+        "Iy": positive("the inertia about y"), "Iz": positive("the inertia about z"),
+        "l": positive("the arm length (rotor to centre)"),
+        **{f"cd{k}": nonnegative(f"drag coefficient {k}", "drag dissipates energy") for k in range(1, 7)},
+        "JrOmega": real("the rotors' angular momentum (its sign is the spin direction)"),
+        "grav": positive("the gravitational acceleration", "the thrust holds the altitude against gravity"),
+        "z_ref": real("the altitude set-point"),
+        **{gain: positive(f"a gain of the altitude/yaw autopilot ({gain})",
+                          "the inner PD loop is stable only for positive gains")
+           for gain in ("kz_p", "kz_d", "kpsi_p", "kpsi_d")}},
     units={
         "x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad",
         "xdot": "m/s", "ydot": "m/s", "zdot": "m/s", "phidot": "rad/s", "thetadot": "rad/s", "psidot": "rad/s",
@@ -106,6 +118,7 @@ def _definition() -> PlantDefinition:
         g=g_matrix,
         domain=_HEADER.domain,
         units=_HEADER.units,
+        parameter_domains=_HEADER.parameter_domains,
     )
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 from .base import DomainBound, Plant, PlantDefinition, PlantHeader, derive_on_demand, parameter_symbols
+from .parameter_domains import nonnegative, positive
 
 __all__ = ["rip", "RIP_PARAMETERS"]
 
@@ -20,6 +21,14 @@ _HEADER = PlantHeader(
     name="rip", parameters=RIP_PARAMETERS, states=("q1", "p1", "q2", "p2"), inputs=("u",),
     cascaded=("x1", "x2", "x3", "x4"),
     domain=(DomainBound("q2", math.pi / 2, "the pendulum is horizontal: tan q2 is unbounded"),),
+    parameter_domains={
+        "J2": nonnegative("the pendulum's inertia about its centre of mass"),
+        "m2": positive("the pendulum's mass"),
+        "L1": positive("the arm's length"),
+        "l1": positive("the distance to the pendulum's centre of mass in k2 = grav l1 / (L1 l2)",
+                       "at 0, gravity has no lever: Phi = k2 at the origin vanishes"),
+        "l2": positive("the pendulum's length to its centre of mass"),
+        "grav": positive("the gravitational acceleration", "the pendulum is inverted against gravity")},
     units={"q1": "rad", "p1": "rad/s", "q2": "rad", "p2": "rad/s", "u": "rad/s2",
            "x1": "rad", "x2": "rad/s", "x3": "1", "x4": "1/s",  # x3 = tan q2 is a pure number
            "J2": "kg.m2", "m2": "kg", "L1": "m", "l1": "m", "l2": "m", "grav": "m/s2"},
@@ -67,6 +76,7 @@ def _definition() -> PlantDefinition:
         z_of_x=z_of_x,
         domain=_HEADER.domain,
         units=_HEADER.units,
+        parameter_domains=_HEADER.parameter_domains,
     )
 
 

@@ -59,6 +59,7 @@ from __future__ import annotations
 import math
 
 from .base import DomainBound, Plant, PlantDefinition, PlantHeader, derive_on_demand, parameter_symbols
+from .parameter_domains import nonnegative, positive
 
 __all__ = ["tora", "TORA_PARAMETERS", "TORA_GAMMA"]
 
@@ -72,6 +73,12 @@ _HEADER = PlantHeader(
     name="tora", parameters=TORA_PARAMETERS, states=("x", "xdot", "theta", "thetadot"), inputs=("N",),
     cascaded=("x1", "x2", "x3", "x4"),
     domain=(DomainBound("theta", math.pi / 2, "the rotor arm is normal to the motion: df1/dx3 and Phi vanish"),),
+    parameter_domains={
+        "M_cart": positive("the cart's mass"), "m_rotor": positive("the rotor's mass"),
+        "e_rotor": positive("the eccentricity of the rotor's centre of mass",
+                            "at 0 the rotor cannot move the centre of mass: Phi vanishes"),
+        "I_rotor": nonnegative("the rotor's inertia about its centre of mass"),
+        "k_spring": positive("the spring's stiffness", "Phi = k a cos x3 / Delta vanishes at 0")},
     units={"x": "m", "xdot": "m/s", "theta": "rad", "thetadot": "rad/s", "N": "N.m",
            "x1": "m", "x2": "m/s", "x3": "rad", "x4": "rad/s",
            "M_cart": "kg", "m_rotor": "kg", "e_rotor": "m", "I_rotor": "kg.m2", "k_spring": "N/m"},
@@ -110,6 +117,7 @@ def _definition() -> PlantDefinition:
         z_of_x=sp.Matrix([x1 - a * sp.sin(x3), x2 - a * sp.cos(x3) * x4, x3, x4]),
         domain=_HEADER.domain,
         units=_HEADER.units,
+        parameter_domains=_HEADER.parameter_domains,
     )
 
 
