@@ -9,7 +9,9 @@ says how far it got), 1 a sweep whose workers could not go on (resumable), 130 a
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from .engines import BACKENDS, METHODS
@@ -21,6 +23,34 @@ __all__ = ["main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_FAILED", 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 1, 130
 #: A run whose estimated error is above the accuracy it was asked for (results written).
 EXIT_INACCURATE = 4
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with the error first: ``afsmc run: error: argument --threads: ...``, then the usage."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n{self.format_usage()}")
+
+
+def _number(kind: type, low: float, *, included: bool = True, what: str = "") -> Callable[[str], float]:
+    """An argparse type: a finite number of ``kind`` (int or float) at least ``low`` (above it if not included)."""
+    bound = f"{'>=' if included else '>'} {low:g}"
+    noun = "a whole number" if kind is int else "a finite number"
+
+    def convert(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {noun} {bound}{what}, got {text!r}") from None
+        if not math.isfinite(value) or value < low or (not included and value == low):
+            raise argparse.ArgumentTypeError(f"must be {noun} {bound}{what}, got {text!r}")
+        return value
+
+    convert.__name__ = kind.__name__
+    return convert
+
+
+_SECONDS = " (seconds)"
 
 
 def _overrides(args) -> list[str]:
@@ -44,6 +74,8 @@ def _run(args) -> int:
 
     scenario = load_scenario(args.scenario, _overrides(args))
     out = Path(args.out) if args.out else Path("runs") / scenario.name
+    for warning in scenario.warnings:
+        print(f"afsmc: warning: {warning}", file=sys.stderr)
     print(f"{scenario.name}: {scenario.description or scenario.plant} — {scenario.n_agents} agents, "
           f"controller {scenario.settings.variant}, engine {scenario.resolved_engine()}, horizon {scenario.horizon} s")
     outcome = run_scenario(scenario, out, progress=True, backend=args.backend)
@@ -154,6 +186,8 @@ def _export_fmu(args) -> int:
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, list(args.set or []))
+    if args.agent > scenario.n_agents:
+        raise ValueError(f"--agent {args.agent}: {scenario.source} has {scenario.n_agents} agents (numbered from 1)")
     interfaces = {"me": ("me",), "cs": ("cs",), "both": ("me", "cs")}[args.kind]
     path = export_fmu(scenario.build(), args.agent, args.out, kind=args.block, interfaces=interfaces,
                       fmi_version=args.fmi)
@@ -224,7 +258,7 @@ def _names(kind: str) -> list[str]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="afsmc", description="Synchronised adaptive fuzzy sliding-mode control of networked under-actuated "
         "systems under communication delay.",
         epilog="Exit codes: 0 success, 2 bad input (nothing written), 3 simulation diverged, 4 requested accuracy "
@@ -245,11 +279,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--method", choices=METHODS,
                      help="integration (overrides simulation.method): rk4 = fixed step dt (default); bs23, dopri5 = "
                           "error-controlled steps of the flat engine (C backend; simulation.rtol, simulation.atol)")
-    run.add_argument("--accuracy", type=float, metavar="E",
+    run.add_argument("--accuracy", type=_number(float, 0, included=False), metavar="E",
                      help="largest error wanted in the positions (overrides simulation.accuracy): the step (rk4, "
                           "at most simulation.dt) or the tolerances are chosen for it from trial runs; exit code 4 "
                           "when the run's own error estimate stays above it")
-    run.add_argument("--threads", type=int, metavar="N",
+    run.add_argument("--threads", type=_number(int, 1), metavar="N",
                      help="threads of the flat engine's C backend (overrides simulation.threads; default: the cores; "
                           "they pay from a few thousand agents on, with the same results for any N)")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -267,25 +301,27 @@ def _parser() -> argparse.ArgumentParser:
                          f"a TOML file or a packaged scenario ({', '.join(_names('scenario'))}).")
     ana.add_argument("scenario", help=_SCENARIO_HELP)
     ana.add_argument("--out", help="output folder")
-    ana.add_argument("--order", type=int, default=4, help="Padé order of the linearisation (default 4)")
-    ana.add_argument("--t-max", dest="t_max", type=float, default=4.0, help="largest delay swept (default 4 s)")
-    ana.add_argument("--orders", type=int, nargs="+", default=[2, 4, 6], metavar="K",
+    ana.add_argument("--order", type=_number(int, 1), default=4, help="Padé order of the linearisation (default 4)")
+    ana.add_argument("--t-max", dest="t_max", type=_number(float, 0, included=False, what=_SECONDS), default=4.0,
+                     help="largest delay swept (default 4 s)")
+    ana.add_argument("--orders", type=_number(int, 1), nargs="+", default=[2, 4, 6], metavar="K",
                      help="Padé orders of the delay sweep; the largest also finds the margin (default 2 4 6)")
-    ana.add_argument("--grid", type=int, default=25, help="delays of the coarse margin search (default 25)")
-    ana.add_argument("--confirm-horizon", dest="confirm_horizon", type=float, default=50.0,
+    ana.add_argument("--grid", type=_number(int, 2), default=25, help="delays of the coarse margin search (default 25)")
+    ana.add_argument("--confirm-horizon", dest="confirm_horizon", type=_number(float, 0, what=_SECONDS), default=50.0,
                      help="seconds of the nonlinear check on each side of a margin (0 skips it; default 50)")
     ana.add_argument("--engine", choices=("blocks", "flat"), default="flat",
                      help="engine of the simulation that gives the weights (default flat)")
     ana.add_argument("--method", dest="analysis_method", choices=("spectral", "pade"), default="spectral",
                      help="how the margin and the crossings are found: spectral = the exact characteristic roots of "
                           "the delay network (default), pade = the Padé network's rightmost eigenvalue")
-    ana.add_argument("--count", type=int, default=10, help="rightmost characteristic roots reported (default 10)")
+    ana.add_argument("--count", type=_number(int, 1), default=10,
+                     help="rightmost characteristic roots reported (default 10)")
     ana.add_argument("--chart", nargs=2, metavar=("KEY1", "KEY2"),
                      help="also write a stability chart over two scenario keys (as --set spells them, e.g. delay.T "
                           "controller.c) into chart.png, chart.json and chart.csv")
     ana.add_argument("--chart-range", dest="chart_range", action="append", metavar="KEY=LO:HI",
                      help="range of a chart key (needed except for delay.T, which defaults to 0:--t-max). Repeatable.")
-    ana.add_argument("--chart-points", dest="chart_points", type=int, default=12,
+    ana.add_argument("--chart-points", dest="chart_points", type=_number(int, 2), default=12,
                      help="values per chart axis (default 12)")
     ana.add_argument("--controller", choices=VARIANTS, help="controller variant")
     ana.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (as in run)")
@@ -296,7 +332,7 @@ def _parser() -> argparse.ArgumentParser:
                          "(Model Exchange and/or Co-Simulation) of one agent, its plant or its controller. The "
                          f"scenario is a TOML file or a packaged scenario ({', '.join(_names('scenario'))}).")
     fmu.add_argument("scenario", help=_SCENARIO_HELP)
-    fmu.add_argument("--agent", type=int, required=True, help="the agent to export (from 1)")
+    fmu.add_argument("--agent", type=_number(int, 1), required=True, help="the agent to export (from 1)")
     fmu.add_argument("--out", help="the .fmu to write (default <plant>_<block><agent>.fmu in fmus/build/ of a source "
                      "checkout, else in ~/.cache/afsmc_blocks/fmus/)")
     fmu.add_argument("--fmi", choices=("2", "3"), default="2", help="FMI version: 2 (2.0, default) or 3 (3.0)")
@@ -317,7 +353,7 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("sweep", help="sweep file or packaged sweep name, e.g. sweep_delay_margin or my_sweep.toml (its "
                      "scenario is relative to it)")
     swp.add_argument("--out", help="sweep folder (default: runs/<sweep-name>/)")
-    swp.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")
+    swp.add_argument("--workers", type=_number(int, 1), help="local worker processes (default: the number of cores)")
     swp.add_argument("--scheduler", metavar="ADDRESS",
                      help="run on a Dask distributed cluster, e.g. tcp://host:8786 (pip install afsmc-blocks[sweep])")
     swp.add_argument("--plot", action="store_true", help="write heat maps / curves / histograms into DIR/plots/")
@@ -331,7 +367,8 @@ def _parser() -> argparse.ArgumentParser:
                          "and labelled extra variants; write DIR/report.md side by side with the paper's numbers.")
     rep.add_argument("--out", default="runs/reproduce", help="report folder (default: runs/reproduce)")
     rep.add_argument("--diagrams", help="folder of the scenario files (default: the packaged scenarios)")
-    rep.add_argument("--horizon", type=float, help="override every scenario's horizon (seconds)")
+    rep.add_argument("--horizon", type=_number(float, 0, included=False, what=_SECONDS),
+                     help="override every scenario's horizon (seconds)")
     rep.add_argument("--engine", choices=("blocks", "flat"), help="simulation engine for every run")
     rep.set_defaults(handler=_reproduce)
     return parser

@@ -163,6 +163,7 @@ def metrics_document(scenario: Scenario, network: Network, metrics: dict | None,
     doc = {"scenario": scenario.name, "controller": scenario.settings.variant, "engine": engine, "backend": backend,
            "method": scenario.method, "diverged": error is not None, "error": None if error is None else str(error),
            "record": _record_entry(record), "agents": {}, "sync": None, "timing": timing}
+    doc["warnings"] = list(scenario.warnings)  # allowed, but probably not meant (afsmc run printed them too)
     if metrics is not None:
         for i, channels in metrics["agents"].items():
             role = "leader" if network.graph.is_leader(i) else "follower"

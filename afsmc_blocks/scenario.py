@@ -51,12 +51,14 @@ import numpy as np
 from .controllers import ADAPTIVE_SIGNS, PHI_MODES, VARIANTS, AFSMCLaw, ControllerSettings, initial_controller_state
 from .defaults import DELAY, DT, HORIZON, OUTPUT_STEP, RECORD_ALL_AGENTS
 from .engines import METHODS, auto_engine, engine_names
+from .engines.grid import delay_step
 from .engines.record import RECORD_WORDS, Record
 from .errors import AFSMCError, SingularPhiError
 from .fuzzy import gaussian_basis
 from .graph import CommunicationGraph, graph_from_arrays, named_graph
+from .names import name_problem
 from .network import AgentSpec, Network, build_network
-from .plants import get_plant
+from .plants import PLANT_NAMES, get_plant
 from .resources import DIAGRAMS_PACKAGE, packaged_folder
 from .signals import AGENT_SIGNALS
 
@@ -144,6 +146,9 @@ class Scenario:
         What a run keeps (``simulation.record``, ``simulation.record_agents``); None: every output and state.
     threads : int or None
         Threads of the flat engine's C backend (``simulation.threads``; None: the cores).
+    warnings : tuple of str
+        What is allowed but probably not meant (e.g. a delay longer than the horizon), each naming the
+        file and the key; ``afsmc run`` prints them and the run folder's ``metrics.json`` keeps them.
     generated : bool
         True when the agents come from ``[generate]``.
     description : str
@@ -173,6 +178,7 @@ class Scenario:
     max_steps: int | None = None
     record: Record | None = None
     threads: int | None = None
+    warnings: tuple[str, ...] = ()
 
     @property
     def n_agents(self) -> int:
@@ -242,6 +248,14 @@ def _mapping_of_numbers(source: str, key: str, value) -> dict:
     return {k: _number(source, f"{key}.{k}", v) for k, v in value.items()}
 
 
+def _check_domains(source: str, key: str, values: Mapping[str, float], plant) -> None:
+    """Every value of ``values`` (true or assumed parameters) lies in its parameter's physical domain."""
+    for name, value in values.items():
+        problem = plant.header.parameter_problem(name, value)
+        if problem is not None:
+            raise _fail(source, f"{key}.{name}", problem)
+
+
 def _agents(source: str, raw: dict, plant) -> tuple[list[dict], bool]:
     names = plant.state_names
     if raw["agents"] is not None and raw["generate"]["count"] is not None:
@@ -293,6 +307,7 @@ def _graph(source: str, raw: dict, n: int) -> CommunicationGraph:
         if kind == "explicit":
             if g["adjacency"] is None or g["pinning"] is None:
                 raise _fail(source, "graph", "kind = 'explicit' needs adjacency = [[...]] and pinning = [...]")
+            _check_table(source, g["adjacency"], g["pinning"])
             graph = graph_from_arrays(g["adjacency"], g["pinning"])
         else:
             if g["adjacency"] is not None or g["pinning"] is not None:
@@ -307,6 +322,27 @@ def _graph(source: str, raw: dict, n: int) -> CommunicationGraph:
     return graph
 
 
+def _check_table(source: str, adjacency, pinning) -> None:
+    """``graph.adjacency`` is a square table of numbers and ``graph.pinning`` one number per agent."""
+    if not isinstance(adjacency, list) or not adjacency or not all(isinstance(row, list) for row in adjacency):
+        raise _fail(source, "graph.adjacency", f"must be a table of rows, adjacency = [[0, 0], [1, 0]] (row i: the "
+                                               f"weights agent i gives each sender), got {adjacency!r}")
+    lengths = [len(row) for row in adjacency]
+    if any(n != len(adjacency) for n in lengths):
+        raise _fail(source, "graph.adjacency", f"must be N x N with N = {len(adjacency)} rows; the rows have "
+                                               f"{', '.join(map(str, lengths))} entries")
+    for i, row in enumerate(adjacency, start=1):
+        for j, value in enumerate(row, start=1):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise _fail(source, f"graph.adjacency[{i}][{j}]", f"must be a number, got {value!r}")
+    if not isinstance(pinning, list) or len(pinning) != len(adjacency):
+        raise _fail(source, "graph.pinning", f"must be a list of {len(adjacency)} numbers (one gain per agent, as "
+                                             f"many as adjacency has rows), got {pinning!r}")
+    for i, value in enumerate(pinning, start=1):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _fail(source, f"graph.pinning[{i}]", f"must be a number, got {value!r}")
+
+
 def _delay(source: str, raw: dict, graph: CommunicationGraph):
     d = raw["delay"]
     if d["links"] is None:
@@ -314,12 +350,19 @@ def _delay(source: str, raw: dict, graph: CommunicationGraph):
     if not isinstance(d["links"], list):
         raise _fail(source, "delay.links", "must be a list of { from = j, to = i, T = seconds }")
     delays = {}
+    given_at = {}
     edges = {(j, i) for j, i, _ in graph.edges}
     for k, link in enumerate(d["links"], start=1):
         where = f"delay.links[{k}]"
         if not isinstance(link, Mapping) or set(link) != set(_LINK_KEYS):
             raise _fail(source, where, f"each link needs exactly from, to and T, got {link!r}")
         pair = (link["from"], link["to"])
+        if pair in given_at:
+            first = given_at[pair]
+            raise _fail(source, where, f"link {pair[0]} -> {pair[1]} is given twice, as delay.links[{first}] (T = "
+                                       f"{d['links'][first - 1]['T']!r}) and delay.links[{k}] (T = {link['T']!r}); "
+                                       "give each link once")
+        given_at[pair] = k
         if pair not in edges:
             raise _fail(source, where,
                         f"there is no link {pair[0]} -> {pair[1]} in the graph; links are {sorted(edges)}")
@@ -444,9 +487,21 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     ScenarioError
         Naming the file, the key and the fix, for the first problem found.
     """
+    if isinstance(data, Mapping) and "scenario" in data and not set(data) & {"plant", "agents", "generate"}:
+        raise ScenarioError(f"{source}: this is a sweep file (it names a base scenario = ... and its axes), not a "
+                            f"scenario file: run it with afsmc sweep {source}")
     raw = _merge(source, "", SCHEMA, data)
-    if not raw["name"] or not isinstance(raw["name"], str):
-        raise _fail(source, "name", "every scenario needs a name = \"...\"")
+    if raw["name"] is None:
+        raise _fail(source, "name", "every scenario needs a name = \"...\" (it names the run folder)")
+    problem = name_problem(raw["name"])
+    if problem is not None:
+        raise _fail(source, "name", problem)
+    if raw["plant"]["name"] is None:
+        raise _fail(source, "plant.name", f"every scenario names its plant: [plant] name = one of "
+                                          f"{', '.join(PLANT_NAMES)}")
+    if not isinstance(raw["plant"]["name"], str):
+        raise _fail(source, "plant.name", f"must be the name of a plant ({', '.join(PLANT_NAMES)}), got "
+                                          f"{raw['plant']['name']!r}")
     try:
         plant = get_plant(raw["plant"]["name"])
     except KeyError as exc:
@@ -455,6 +510,7 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     shared_model = _mapping_of_numbers(source, "plant.model_parameters", raw["plant"]["model_parameters"])
     for key, values in (("plant.parameters", shared_true), ("plant.model_parameters", shared_model)):
         _check_keys(source, f"{key}.", values, plant.parameter_names)
+        _check_domains(source, key, values, plant)
     reference = raw["reference"]
     if reference is None:
         reference = [0.0] * plant.n
@@ -471,6 +527,7 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
         for key, values in ((f"agents[{k}].parameters", entry["parameters"]),
                             (f"agents[{k}].model_parameters", entry["model_parameters"])):
             _check_keys(source, f"{key}.", values, plant.parameter_names)
+            _check_domains(source, key, values, plant)
         spec = AgentSpec(plant, entry["initial"], parameters=true or None, model_parameters=model or None)
         try:
             spec.initial_vector(k)
@@ -485,8 +542,13 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     output_step = _number(source, "simulation.output_step", sim["output_step"], positive=True)
     if output_step < dt:
         raise _fail(source, "simulation.output_step", f"must be >= dt ({dt}), got {output_step}")
+    if output_step > horizon:
+        raise _fail(source, "simulation.output_step", f"{output_step} s is longer than the horizon "
+                                                      f"simulation.horizon = {horizon} s: there would be no sample "
+                                                      "between the start and the end; make it at most the horizon")
     engine = _choice(source, "simulation.engine", sim["engine"], ENGINES)
     method = _choice(source, "simulation.method", sim["method"], METHODS)
+    warnings = _check_delays(source, delay, horizon, dt, method, engine)
     tolerances = {}
     for key in ("rtol", "atol", "max_step"):
         if sim[key] is None:
@@ -512,7 +574,23 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
                     model_parameters=shared_model, agents=agents, graph=graph, delay=delay, settings=settings,
                     reference=reference, horizon=horizon, dt=dt, output_step=output_step, engine=engine,
                     generated=generated, description=raw["description"], method=method, record=record,
-                    threads=threads, **tolerances, **target)
+                    threads=threads, warnings=warnings, **tolerances, **target)
+
+
+def _check_delays(source: str, delay, horizon: float, dt: float, method: str, engine: str) -> tuple[str, ...]:
+    """The fixed step's delays are commensurate (refused otherwise); a delay past the horizon is a warning."""
+    values = sorted(set(delay.values())) if isinstance(delay, dict) else [delay]
+    key = "delay.links" if isinstance(delay, dict) else "delay.T"
+    if method == "rk4" and engine != "fmu":
+        try:
+            delay_step(values, dt)
+        except ValueError as exc:
+            raise _fail(source, key, f"{exc} (simulation.dt = {dt} s)") from None
+    longest = max(values, default=0.0)
+    if longest > horizon:
+        return (f"{source}: {key}: the delay {longest} s is longer than the horizon simulation.horizon = "
+                f"{horizon} s: no packet sent during the run arrives before it ends",)
+    return ()
 
 
 def _accuracy(source: str, sim: Mapping, method: str, engine: str) -> dict:
@@ -933,9 +1011,12 @@ def read_toml(path: Path, unreadable: Callable[[str], Exception], invalid: Calla
     dict
     """
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as exc:
         raise unreadable(exc.strerror) from None
+    except UnicodeDecodeError as exc:
+        raise invalid(f"it is not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start} "
+                      "cannot be decoded); a scenario or sweep file is TOML text") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

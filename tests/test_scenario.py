@@ -108,7 +108,8 @@ BAD = [
     ({"simulation": {"engine": "fast"}}, "simulation.engine: 'fast' is not one of"),
     ({"controller": {"fuzzy": {"scale": 0}}}, "controller.fuzzy.scale: must be > 0"),
     ({"simulation": {"dt": "small"}}, "simulation.dt: must be a number"),
-    ({"plant": {"name": "quadrotor", "parameters": {"m": 2.0}, "model_parameters": {"l": 0.0}}},
+    # at z = grav / kz_p the autopilot's thrust u1 vanishes, and with it Phi (an arm l = 0 is refused earlier)
+    ({"agents": [{"initial": {"z": 9.81 / 4}}, {"initial": {"x": -0.5}}, {"initial": {"x": -0.3}}]},
      r"agents\[1\]: Phi is singular at the initial state"),
     ({"agents": []}, "agents: must be a non-empty list"),
 ]

@@ -42,7 +42,13 @@ def _probe(*args, env=None):
                                   ["run", "quadrotor_paper", "--set", "delay=-1"],
                                   ["run", "quadrotor_paper", "--set", "simulation.horizon=0"],
                                   ["run", "quadrotor_paper", "--set", "plant.parameters.mass=2"],
-                                  ["run", "quadrotor_paper", "--set", "agents[2].initial.phi=2.0"]])
+                                  ["run", "quadrotor_paper", "--set", "agents[2].initial.phi=2.0"],
+                                  ["run", "quadrotor_paper", "--set", "plant.parameters.m=-2"],
+                                  ["run", "quadrotor_paper", "--set", "name=../up"],
+                                  ["run", "quadrotor_paper", "--set", "simulation.output_step=100"],
+                                  ["run", "quadrotor_paper", "--threads", "0"],
+                                  ["analyze", "quadrotor_paper", "--t-max", "-1"],
+                                  ["sweep", "quadrotor_paper"]])
 def test_help_and_bad_input_import_nothing_heavy(args):
     outcome = _probe(*args)
     assert outcome["code"] == (0 if "--help" in args else 2)

@@ -58,6 +58,7 @@ from typing import Any
 
 import numpy as np
 
+from ..names import name_problem
 from ..plants import get_plant
 from ..scenario import SCHEMA, ScenarioError, check_key, find_scenario, get_key, read_toml, set_key
 
@@ -433,6 +434,10 @@ def parse_sweep(data: Mapping, source: str = "<sweep>", root: Path | None = None
     root = Path(".") if root is None else Path(root)
     if not isinstance(data, Mapping):
         raise _fail(source, "(top level)", "must be a table")
+    if "scenario" not in data and set(data) & {"plant", "agents", "generate"}:
+        raise SweepError(f"{source}: this is a scenario file (it has [plant] and its agents), not a sweep file: run "
+                         f"it with afsmc run {source}; a sweep file names its base scenario = \"...\" and its "
+                         "[grid] or [random] axes")
     _check_keys(source, "", data, _TOP_KEYS)
     if "scenario" not in data or not isinstance(data["scenario"], str):
         raise _fail(source, "scenario", "every sweep names its base scenario: scenario = \"quadrotor_paper.toml\" "
@@ -440,8 +445,9 @@ def parse_sweep(data: Mapping, source: str = "<sweep>", root: Path | None = None
     scenario_path = _base_scenario_path(root, data["scenario"])
     base = _read_toml(scenario_path, "base scenario", source, "scenario")
     name = data.get("name", Path(source).stem)
-    if not isinstance(name, str) or not name:
-        raise _fail(source, "name", f"must be a non-empty string, got {name!r}")
+    problem = name_problem(name)
+    if problem is not None:
+        raise _fail(source, "name", problem)
     known = _known_axes(base, source)
 
     fixed = data.get("fixed", {})
