@@ -40,6 +40,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import defaults
+from .controllers import controller_state_names
 from .digits import format_error
 from .engines import SimulationResult, simulate
 from .engines.record import Record
@@ -136,13 +137,19 @@ def _companion(integration: Integration, step: float, engine: str) -> tuple[Inte
 
 
 def _weight_labels(network: Network) -> list[str]:
-    """The state labels of the controllers' states (the adaptive weights), from the blocks' roles."""
-    labels = []
-    for name, block in network.blocks.items():
-        role = role_of(block)
-        if role is not None and role.kind == "controller":
-            labels += [f"{name}_{state}" for state in block.state_labels]
-    return labels
+    """The state labels of the controllers' states (the adaptive weights): from the blocks' roles when the
+    blocks exist (they may be replaced, e.g. by FMUs), else from the controllers' state names, without making
+    the python-control blocks that the flat engine never needs."""
+    if network.has_blocks or not network.derived_blocks:
+        labels = []
+        for name, block in network.blocks.items():
+            role = role_of(block)
+            if role is not None and role.kind == "controller":
+                labels += [f"{name}_{state}" for state in block.state_labels]
+        return labels
+    n = len(network.reference)
+    return [f"afsmc{i}_{state}" for i in range(1, network.n_agents + 1)
+            for state in controller_state_names(n, network.controller_settings(i).basis)]
 
 
 def _matched(a: SimulationResult, b: SimulationResult) -> tuple[np.ndarray, np.ndarray]:

@@ -25,10 +25,9 @@ from .flat_adaptive import ADAPTIVE_METHODS
 from .grid import check_horizon
 from .kernel import compiler
 from .memory import check_memory, diagram_bytes
-from .options import RunOptions
+from .options import IMPLICIT_METHODS, RunOptions
 from .record import Record, select
 from .result import SimulationResult
-from .stiff import IMPLICIT_METHODS, run_stiff, stiff_reason
 
 __all__ = ["simulate", "simulate_flat", "Engine", "register_engine", "engine_names", "auto_engine", "ENTRY_POINTS",
            "BACKENDS", "METHODS", "IMPLICIT_METHODS", "resolve_backend"]
@@ -112,6 +111,18 @@ def _run_flat_numpy(network, t_final: float, options: RunOptions) -> SimulationR
     return run_flat_numpy(network, t_final, options)
 
 
+def _run_stiff(model, t_final: float, options: RunOptions) -> SimulationResult:
+    from .stiff import run_stiff  # python-control and scipy: imported when an implicit method runs
+
+    return run_stiff(model, t_final, options)
+
+
+def _stiff_reason(model) -> str | None:
+    from .stiff import stiff_reason
+
+    return stiff_reason(model)
+
+
 def _is_diagram(model) -> bool:
     """A python-control interconnected system (python-control is not imported to find out: a diagram exists only
     if it was)."""
@@ -121,7 +132,7 @@ def _is_diagram(model) -> bool:
 
 _REGISTRY: list[Engine] = [
     Engine("blocks", _run_blocks, takes_diagram=True),
-    Engine("blocks", run_stiff, methods=IMPLICIT_METHODS, unsupported=stiff_reason, takes_diagram=True),
+    Engine("blocks", _run_stiff, methods=IMPLICIT_METHODS, unsupported=_stiff_reason, takes_diagram=True),
     Engine("flat", _run_flat_c, backend="c", unsupported=_compiled_reason, records=True),
     Engine("flat", _run_flat_adaptive, methods=ADAPTIVE_METHODS, backend="c", unsupported=_compiled_reason,
            records=True),

@@ -8,7 +8,11 @@ import numpy as np
 
 from .record import Record
 
-__all__ = ["RunOptions", "initial_vector"]
+__all__ = ["RunOptions", "initial_vector", "IMPLICIT_METHODS"]
+
+#: The implicit methods of the block engine (scipy's BDF and Radau IIA) for stiff diagrams without exact delays
+#: (:mod:`afsmc_blocks.engines.stiff`).
+IMPLICIT_METHODS = ("bdf", "radau")
 
 
 @dataclass(frozen=True)

@@ -30,10 +30,7 @@ from .hybrid import DiagramEvents, HybridBlock, Termination
 from .options import RunOptions, initial_vector
 from .result import SimulationResult
 
-__all__ = ["run_stiff", "IMPLICIT_METHODS", "stiff_reason"]
-
-#: The implicit methods of the block engine: scipy's BDF (orders 1 to 5) and Radau IIA (order 5).
-IMPLICIT_METHODS = ("bdf", "radau")
+__all__ = ["run_stiff", "stiff_reason"]
 
 
 def _exact_links(system) -> list:
