@@ -150,9 +150,13 @@ def _chart_axes(args):
     import numpy as np
 
     from .analysis.chart import DELAY_KEYS, ChartError
+    from .scenario import canonical_key
 
     if args.chart_points < 2:
         raise ChartError(f"--chart-points must be at least 2, got {args.chart_points}")
+    if canonical_key(args.chart[0]) == canonical_key(args.chart[1]):
+        raise ChartError(f"--chart: the two keys must differ, got {args.chart[0]!r} and {args.chart[1]!r} (both "
+                         f"{canonical_key(args.chart[0])})")
     ranges = {}
     for item in args.chart_range or []:
         key, sep, text = item.partition("=")

@@ -542,7 +542,10 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     output_step = _number(source, "simulation.output_step", sim["output_step"], positive=True)
     if output_step < dt:
         raise _fail(source, "simulation.output_step", f"must be >= dt ({dt}), got {output_step}")
-    if output_step > horizon:
+    stated = isinstance(data.get("simulation"), Mapping) and "output_step" in data["simulation"]
+    if output_step > horizon and not stated:  # the default spacing, on a horizon shorter than it: start and end
+        output_step = max(horizon, dt)
+    elif output_step > horizon:
         raise _fail(source, "simulation.output_step", f"{output_step} s is longer than the horizon "
                                                       f"simulation.horizon = {horizon} s: there would be no sample "
                                                       "between the start and the end; make it at most the horizon")

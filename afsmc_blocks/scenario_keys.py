@@ -29,14 +29,17 @@ _NAME_TABLES = ("plant.parameters", "plant.model_parameters", "generate.spread",
 
 #: The meaning of every scenario file key (reStructuredText inline markup), by its dotted name.
 MEANINGS: dict[str, str] = {
-    "name": "Name of the scenario: the default run folder is ``runs/<name>/``. Required.",
+    "name": "Name of the scenario: the default run folder is ``runs/<name>/``. Required; letters, digits, ``_`` "
+            "and ``-``, starting with a letter or a digit (it names a folder and the network's block).",
     "description": "One line printed when the scenario runs and written into its results.",
     "reference": "The desired output ``x_d``, one number per channel of the plant (``[x, y]`` for the quadrotor, "
                  "one angle for the pendulums). Default: zero on every channel.",
     "plant.name": "The plant of every agent, one of " + ", ".join(f"``{name}``" for name in PLANT_NAMES)
                   + " (``rip`` is the rotating inverted pendulum). Required.",
     "plant.parameters": "True physical parameters shared by every agent, as ``name = value`` (the plant's "
-                        "parameter names); the plant's own values where absent.",
+                        "parameter names); the plant's own values where absent. Each value must lie in the "
+                        "parameter's physical domain (masses, lengths, inertias and gravity > 0, ...), as must the "
+                        "assumed ones.",
     "plant.model_parameters": "The parameters the controllers and inner loops assume, where they differ from the "
                               "true ones (model uncertainty, as in the paper's Fig. 7).",
     "agents": "The agents, one ``[[agents]]`` table each, numbered from 1 in file order. Give either this list or "
@@ -64,7 +67,7 @@ MEANINGS: dict[str, str] = {
     "delay.T": "Transport delay of every link, in seconds: every packet arrives T late. Setting it with ``--set`` "
                "or a sweep replaces ``delay.links``.",
     "delay.links": "A delay per link instead of one for all, as a list of ``{ from = j, to = i, T = seconds }``; "
-                   "it must name every link of the graph.",
+                   "it must name every link of the graph, each once.",
     "delay.links[k].from": "The sending agent of the link.",
     "delay.links[k].to": "The receiving agent of the link.",
     "delay.links[k].T": "The link's delay in seconds (>= 0).",
@@ -89,7 +92,9 @@ MEANINGS: dict[str, str] = {
     "simulation.horizon": "Simulated time in seconds.",
     "simulation.dt": "Largest integration step in seconds; the fixed step used divides every delay. With an "
                      "adaptive method: the first step tried.",
-    "simulation.output_step": "Spacing of the recorded samples in seconds (at least ``dt``).",
+    "simulation.output_step": "Spacing of the recorded samples in seconds (at least ``dt``, at most the horizon; "
+                              "left out on a horizon shorter than its default, the samples are the start and "
+                              "the end).",
     "simulation.engine": "``auto`` (the flat engine for every network, in C when gcc is there; the block engine for "
                          "the implicit methods), ``blocks`` (the python-control diagram block by block, the "
                          "reference), ``flat`` (one vectorised right-hand side) or ``fmu`` (every agent co-simulated "

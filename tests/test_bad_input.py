@@ -391,6 +391,8 @@ CASES = [
                 r"argument --confirm-horizon: must be a finite number >= 0 \(seconds\), got '-5'"),
     option_case("analyze --orders 2 0", [*_ANALYZE, "--orders", "2", "0"], r"argument --orders: .*got '0'"),
     option_case("analyze --chart-points 1", [*_ANALYZE, "--chart-points", "1"], r"argument --chart-points: .*>= 2"),
+    option_case("analyze --chart on one key twice", [*_ANALYZE, "--chart", "delay", "delay.T"],
+                r"^afsmc: error: --chart: the two keys must differ, got 'delay' and 'delay\.T' \(both delay\.T\)"),
     option_case("analyze --engine fmu", [*_ANALYZE, "--engine", "fmu"], r"^afsmc analyze: error: argument --engine"),
     set_case("analyze --set negative mass", ["plant.parameters.m_pole=-1"], r"plant\.parameters\.m_pole: m_pole = "
              r"-1\.0 " + _POSSIBLE, command="analyze"),
@@ -520,6 +522,17 @@ def test_a_delay_longer_than_the_horizon_is_a_warning_in_stderr_and_metrics(tmp_
     code, err = run_in_process(["run", str(path), "--out", str(tmp_path / "inside")], capsys)
     assert code == 0 and "warning" not in err
     assert json.loads((tmp_path / "inside" / "metrics.json").read_text())["warnings"] == []
+
+
+def test_the_default_output_step_on_a_shorter_horizon_samples_start_and_end():
+    """A stated output_step past the horizon is refused (table above); the default one is cut to the horizon."""
+    from afsmc_blocks.defaults import OUTPUT_STEP
+    from afsmc_blocks.scenario import parse_scenario
+
+    short = OUTPUT_STEP / 4
+    data = changed(BASE, simulation={"horizon": short, "dt": short / 10})
+    assert parse_scenario(data).output_step == short
+    assert parse_scenario(changed(data, simulation__horizon=2 * OUTPUT_STEP)).output_step == OUTPUT_STEP
 
 
 def test_sweep_draws_outside_a_domain_are_error_rows_and_never_ranked(tmp_path):
