@@ -53,26 +53,31 @@ def _number(kind: type, low: float, *, included: bool = True, what: str = "") ->
 _SECONDS = " (seconds)"
 
 
-def _overrides(args) -> list[str]:
-    extra = list(args.set or [])
+def _options(args) -> dict[str, str]:
+    """The scenario keys the command's options set, as ``key=value`` -> the option as typed."""
+    given = {}
     if args.controller:
-        extra.append(f'controller.variant="{args.controller}"')
+        given[f'controller.variant="{args.controller}"'] = f"--controller {args.controller}"
     if getattr(args, "engine", None):
-        extra.append(f'simulation.engine="{args.engine}"')
+        given[f'simulation.engine="{args.engine}"'] = f"--engine {args.engine}"
     if getattr(args, "method", None):
-        extra.append(f'simulation.method="{args.method}"')
+        given[f'simulation.method="{args.method}"'] = f"--method {args.method}"
     if getattr(args, "accuracy", None) is not None:
-        extra.append(f"simulation.accuracy={args.accuracy!r}")
+        given[f"simulation.accuracy={args.accuracy!r}"] = f"--accuracy {args.accuracy!r}"
     if getattr(args, "threads", None) is not None:
-        extra.append(f"simulation.threads={args.threads}")
-    return extra
+        given[f"simulation.threads={args.threads}"] = f"--threads {args.threads}"
+    return given
+
+
+def _overrides(args) -> list[str]:
+    return [*(args.set or []), *_options(args)]
 
 
 def _run(args) -> int:
     from .run import run_scenario
     from .scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, _overrides(args))
+    scenario = load_scenario(args.scenario, _overrides(args), _options(args))
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     for warning in scenario.warnings:
         print(f"afsmc: warning: {warning}", file=sys.stderr)
@@ -94,6 +99,9 @@ def _run(args) -> int:
 
 
 def _reproduce(args) -> int:
+    if args.diagrams is not None and not Path(args.diagrams).is_dir():
+        raise ValueError(f"--diagrams {args.diagrams}: not a folder; give the folder of the scenario files (e.g. a "
+                         "copy of the packaged ones: quadrotor_paper.toml, rip_paper.toml, ...), or leave it out")
     from .reproduce import reproduce
 
     report = reproduce(args.out, diagrams=args.diagrams, horizon=args.horizon, engine=args.engine,
@@ -106,7 +114,7 @@ def _analyze(args) -> int:
     from .analyze import analyze_scenario
     from .scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, _overrides(args))
+    scenario = load_scenario(args.scenario, _overrides(args), _options(args))
     out = Path(args.out) if args.out else Path("runs") / scenario.name / "analysis"
     chart_axes = _chart_axes(args) if args.chart else None
     if chart_axes is not None:  # an unknown key or a bad value fails now, before the analysis runs

@@ -971,7 +971,7 @@ def find_scenario(name_or_path, kind: str = "scenario", error: type[ScenarioErro
                 f"packaged {kind}{hint}\npackaged {kind}s: {', '.join(names)}")
 
 
-def load_scenario(path, overrides: Sequence[str] = ()) -> Scenario:
+def load_scenario(path, overrides: Sequence[str] = (), given_as: Mapping[str, str] | None = None) -> Scenario:
     """Read, override and validate a scenario file.
 
     Parameters
@@ -981,6 +981,9 @@ def load_scenario(path, overrides: Sequence[str] = ()) -> Scenario:
         (:func:`find_scenario`).
     overrides : sequence of str
         ``key=value`` strings, as given to ``afsmc run --set`` (:func:`apply_overrides`).
+    given_as : mapping, optional
+        How the user gave an override that is not a ``--set`` (``{'simulation.threads=0': '--threads 0'}``); a
+        message about a key an override set ends with it (``(from --set delay=-1)`` by default).
 
     Returns
     -------
@@ -995,7 +998,26 @@ def load_scenario(path, overrides: Sequence[str] = ()) -> Scenario:
     source = str(path)
     data = read_toml(path, lambda why: ScenarioError(f"{source}: cannot read the scenario file ({why})"),
                      lambda why: ScenarioError(f"{source}: not valid TOML: {why}"))
-    return parse_scenario(apply_overrides(data, overrides, source), source)
+    try:
+        return parse_scenario(apply_overrides(data, overrides, source), source)
+    except ScenarioError as exc:
+        given = _override_of(str(exc), source, overrides)
+        if given is None:
+            raise
+        raise ScenarioError(f"{exc} (from {(given_as or {}).get(given, f'--set {given}')})") from None
+
+
+def _override_of(message: str, source: str, overrides: Sequence[str]) -> str | None:
+    """The ``--set`` item that gave the key a message is about (None: the file did)."""
+    head = f"{source}: "
+    if not message.startswith(head):
+        return None
+    key = message[len(head):].split(": ", 1)[0]
+    for item in reversed(overrides):  # the last one setting a key is the one that counts
+        name = canonical_key(item.partition("=")[0].strip())
+        if key == name or key.startswith(f"{name}.") or name.startswith(f"{key}."):
+            return item
+    return None
 
 
 def read_toml(path: Path, unreadable: Callable[[str], Exception], invalid: Callable[[str], Exception]) -> dict:

@@ -210,7 +210,10 @@ CASES = [
              r"plant\.model_parameters\.kz_p: .*autopilot", scenario="quadrotor_paper"),
     set_case("quadrotor: zero mass", ["plant.parameters.m=0"], r"plant\.parameters\.m: m = 0\.0 " + _POSSIBLE,
              scenario="quadrotor_paper"),
-    set_case("--set negative mass", ["plant.parameters.m_pole=-0.1"], r"plant\.parameters\.m_pole: m_pole = -0\.1"),
+    set_case("--set negative mass", ["plant.parameters.m_pole=-0.1"],
+             r"plant\.parameters\.m_pole: m_pole = -0\.1 .*\(from --set plant\.parameters\.m_pole=-0\.1\)$"),
+    set_case("--set short form named as typed", ["delay=-1"], r"delay\.T: must be >= 0, got -1\.0 \(from --set "
+             r"delay=-1\)$"),
     set_case("--set one agent's zero length", ["agents[1].parameters.l_pole=0"],
              r"agents\[1\]\.parameters\.l_pole: l_pole = 0\.0 " + _POSSIBLE),
     # ---------------------------------------------------------------- agents
@@ -376,6 +379,8 @@ CASES = [
     option_case("run --accuracy -1", [*_RUN, "--accuracy", "-1"],
                 r"^afsmc run: error: argument --accuracy: must be a finite number > 0, got '-1'"),
     option_case("run --accuracy nan", [*_RUN, "--accuracy", "nan"], r"argument --accuracy: .*got 'nan'"),
+    option_case("run --accuracy on the fmu engine", [*_RUN, "--accuracy", "1e-6", "--engine", "fmu"],
+                r"simulation\.accuracy: chooses the step of the native engines.*\(from --accuracy 1e-06\)$"),
     option_case("run --engine warp", [*_RUN, "--engine", "warp"],
                 r"^afsmc run: error: argument --engine: invalid choice: 'warp' \(choose from"),
     option_case("run --method euler", [*_RUN, "--method", "euler"], r"^afsmc run: error: argument --method: invalid"),
@@ -412,6 +417,8 @@ CASES = [
                 r"--metric: unknown metric 'nope'; known: final_error"),
     option_case("reproduce --horizon -1", ["reproduce", "--out", "{out}", "--horizon", "-1"],
                 r"^afsmc reproduce: error: argument --horizon: must be a finite number > 0"),
+    option_case("reproduce --diagrams not a folder", ["reproduce", "--out", "{out}", "--diagrams", "{scenario}"],
+                r"^afsmc: error: --diagrams \S*scenario\.toml: not a folder; give the folder of the scenario files"),
     option_case("reproduce --engine fmu", ["reproduce", "--out", "{out}", "--engine", "fmu"],
                 r"^afsmc reproduce: error: argument --engine: invalid choice"),
     # ---------------------------------------------------------------- sweeps
