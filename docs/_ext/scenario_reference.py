@@ -75,8 +75,16 @@ def _with_unit(name: str, units: dict[str, str], value: float | None = None) -> 
     return f"{text} ({unit})" if unit and unit != "1" else text
 
 
+def _parameter(header, name: str, value: float) -> str:
+    """``name = value`` with its unit and its domain (``m_pole = 0.1`` (kg, > 0))."""
+    unit = header.units.get(name)
+    domain = header.parameter_domains.get(name)
+    notes = [u for u in (unit if unit and unit != "1" else None, domain.text if domain else None) if u]
+    return f"``{name} = {value:g}``" + (f" ({', '.join(notes)})" if notes else "")
+
+
 def plants_table() -> str:
-    """reStructuredText of the plant reference: channels, states and parameters of every plant.
+    """reStructuredText of the plant reference: channels, states and parameters (with their domains) of every plant.
 
     Returns
     -------
@@ -85,12 +93,12 @@ def plants_table() -> str:
     from afsmc_blocks.plants import PLANT_NAMES, get_plant
 
     lines = [".. list-table::", "   :header-rows: 1", "   :widths: 14 8 34 44", "",
-             "   * - ``plant.name``", "     - channels", "     - states", "     - parameters (default)"]
+             "   * - ``plant.name``", "     - channels", "     - states", "     - parameters (default; unit, domain)"]
     for name in PLANT_NAMES:
         plant = get_plant(name)
         units = plant.units
         states = ", ".join(_with_unit(s, units) for s in plant.state_names)
-        parameters = ", ".join(_with_unit(p, units, v) for p, v in plant.definition.parameters.items())
+        parameters = ", ".join(_parameter(plant.header, p, v) for p, v in plant.header.parameters.items())
         lines += [f"   * - ``{name}``", f"     - {plant.n}", f"     - {states}", f"     - {parameters}"]
     return "\n".join(lines) + "\n"
 
