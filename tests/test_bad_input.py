@@ -621,7 +621,7 @@ def _mutated(mutations) -> dict:
 
 @settings(max_examples=100, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(mutations=st.lists(_MUTATION, min_size=1, max_size=3))
+@given(mutations=st.lists(_MUTATION, min_size=1, max_size=5))
 def _mutated_scenario_runs(tmp_path_factory, capsys, exits, mutations):
     """One mutated file through ``afsmc run``: exit 0, 2 or 3, no traceback, nothing written on 2."""
     folder = tmp_path_factory.mktemp("mutated")
