@@ -303,6 +303,9 @@ def _agents(source: str, raw: dict, plant) -> tuple[list[dict], bool]:
 def _graph(source: str, raw: dict, n: int) -> CommunicationGraph:
     g = raw["graph"]
     kind = _choice(source, "graph.kind", g["kind"], _GRAPH_KINDS)
+    if g["seed"] is not None and (isinstance(g["seed"], bool) or not isinstance(g["seed"], int) or g["seed"] < 0):
+        raise _fail(source, "graph.seed", f"must be a whole number >= 0 (the seed of kind = 'random_tree'), got "
+                                          f"{g['seed']!r}")
     try:
         if kind == "explicit":
             if g["adjacency"] is None or g["pinning"] is None:
@@ -376,6 +379,11 @@ def _delay(source: str, raw: dict, graph: CommunicationGraph):
 def _settings(source: str, raw: dict) -> ControllerSettings:
     c = raw["controller"]
     fz = c["fuzzy"]
+    centres = fz["centres"]
+    if centres is not None and (not isinstance(centres, list)
+                                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in centres)):
+        raise _fail(source, "controller.fuzzy.centres", f"must be a list of numbers (strictly increasing), got "
+                                                        f"{centres!r}")
     try:
         basis = gaussian_basis(_number(source, "controller.fuzzy.scale", fz["scale"], positive=True),
                                centres=fz["centres"],
@@ -496,6 +504,9 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     problem = name_problem(raw["name"])
     if problem is not None:
         raise _fail(source, "name", problem)
+    if not isinstance(raw["description"], str):
+        raise _fail(source, "description", f"must be a string (one line about the scenario), got "
+                                           f"{raw['description']!r}")
     if raw["plant"]["name"] is None:
         raise _fail(source, "plant.name", f"every scenario names its plant: [plant] name = one of "
                                           f"{', '.join(PLANT_NAMES)}")
@@ -885,6 +896,9 @@ def apply_overrides(data: Mapping, overrides: Sequence[str], source: str = "<sce
         key = key.strip()
         if not sep or not key:
             raise _fail(source, f"--set {item}", "expected key=value, e.g. --set delay=1.0")
+        if any(not part.strip() for part in key.split(".")):
+            raise _fail(source, f"--set {item}", f"'{key}' is not a key: dotted names without empty parts, e.g. "
+                                                 "--set controller.c1=5")
         set_key(out, key, parse_value(text.strip()), source=source, where=f"--set {key}")
     return out
 

@@ -350,6 +350,11 @@ CASES = [
                   changed(BASE, simulation__threads=0)),
     scenario_case("unknown simulation key", r"simulation\.horizont: unknown key; did you mean 'horizon'",
                   changed(BASE, simulation__horizont=1.0)),
+    scenario_case("description not a string", r"description: must be a string .*got 3", changed(BASE, description=3)),
+    scenario_case("graph seed a string", r"graph\.seed: must be a whole number >= 0 .*got 'x'",
+                  changed(BASE, graph={"kind": "random_tree", "seed": "x"})),
+    scenario_case("fuzzy centres a string", r"controller\.fuzzy\.centres: must be a list of numbers .*got 'x'",
+                  changed(BASE, controller={"fuzzy": {"centres": "x"}})),
     # ---------------------------------------------------------------- --set
     set_case("--set without =", ["delay"], r"--set delay: expected key=value"),
     set_case("--set through a number", ["simulation.dt.x=1"],
@@ -357,6 +362,8 @@ CASES = [
     set_case("--set a path as name", ["name=../../evil"], r"name: '\.\./\.\./evil' is not a usable name"),
     set_case("--set output step past the horizon", ["simulation.output_step=10"],
              r"simulation\.output_step: 10\.0 s is longer than the horizon"),
+    set_case("--set an empty key part", ["controller..c1=1"], r"--set controller\.\.c1=1: 'controller\.\.c1' is not a "
+             r"key: dotted names without empty parts"),
     set_case("--set an unknown key", ["controller.c9=1"], r"controller\.c9: unknown key"),
     set_case("--set a negative delay", ["delay=-1"], r"delay\.T: must be >= 0"),
     # ---------------------------------------------------------------- files and commands
