@@ -94,7 +94,7 @@ def toml(data: dict) -> str:
 @dataclass(frozen=True)
 class Case:
     """One bad input: the command line (``{scenario}``, ``{sweep}`` and ``{out}`` stand for files in the case's
-    folder), the files, the exit code and a regex on the first line of stderr."""
+    folder, ``{here}`` for the folder), the files, the exit code and a regex on the first line of stderr."""
 
     name: str
     argv: tuple
@@ -420,6 +420,13 @@ CASES = [
              r"plant\.parameters\.grav: grav = -9\.8 " + _POSSIBLE, command="export-fmu"),
     option_case("sweep --workers 0", ["sweep", "{sweep}", "--out", "{out}", "--workers", "0"],
                 r"^afsmc sweep: error: argument --workers: must be a whole number >= 1"),
+    option_case("sweep --scheduler without a port", ["sweep", "{sweep}", "--out", "{out}", "--scheduler", "notaurl"],
+                r"^afsmc: error: --scheduler notaurl: not a scheduler address \(missing port number"),
+    option_case("sweep --scheduler with a bad port", ["sweep", "{sweep}", "--out", "{out}", "--scheduler",
+                                                      "tcp://127.0.0.1:x"],
+                r"^afsmc: error: --scheduler tcp://127\.0\.0\.1:x: not a scheduler address"),
+    option_case("scenario is a folder", ["run", "{here}", "--out", "{out}"],
+                r"^afsmc: error: \S+: cannot read the scenario file \(Is a directory\)"),
     option_case("sweep --metric unknown", ["sweep", "{sweep}", "--out", "{out}", "--metric", "nope"],
                 r"--metric: unknown metric 'nope'; known: final_error"),
     option_case("reproduce --horizon -1", ["reproduce", "--out", "{out}", "--horizon", "-1"],
@@ -472,7 +479,7 @@ def _prepare(case: Case, folder: Path) -> list[str]:
         else:
             path.write_text(toml(content) if isinstance(content, dict) else content)
     names = {"scenario": str(folder / "scenario.toml"), "sweep": str(folder / "sweep.toml"),
-             "out": str(folder / "out")}
+             "out": str(folder / "out"), "here": str(folder)}
     return [arg.format(**names) for arg in case.argv]
 
 

@@ -218,6 +218,15 @@ class DaskBackend:
             from distributed import Client
         except ImportError:
             raise SweepError("--scheduler needs dask.distributed: pip install 'afsmc-blocks[sweep]'") from None
+        from distributed.comm.addressing import parse_address, parse_host_port
+
+        try:  # a malformed address is refused before a client exists (one that failed complains when collected)
+            scheme, location = parse_address(self.address)
+            if scheme in ("tcp", "tls", "ws", "wss"):
+                parse_host_port(location)
+        except ValueError as exc:
+            raise SweepError(f"--scheduler {self.address}: not a scheduler address ({exc}); give it as "
+                             "tcp://host:port, e.g. tcp://127.0.0.1:8786") from None
         try:
             self.client = Client(self.address, timeout=self.timeout, set_as_default=False)
         except (OSError, TimeoutError, ValueError) as exc:
