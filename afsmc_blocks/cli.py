@@ -26,10 +26,11 @@ EXIT_INACCURATE = 4
 
 
 class _Parser(argparse.ArgumentParser):
-    """argparse, with the error first: ``afsmc run: error: argument --threads: ...``, then the usage."""
+    """argparse, with its errors on one line as every other bad input: ``afsmc run: error: argument --threads:
+    ... (afsmc run --help lists the options)``."""
 
     def error(self, message: str):
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n{self.format_usage()}")
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} ({self.prog} --help lists the options)\n")
 
 
 def _number(kind: type, low: float, *, included: bool = True, what: str = "") -> Callable[[str], float]:
@@ -175,14 +176,14 @@ def _chart_axes(args):
             raise ChartError(f"--chart-range {item}: expected KEY=LO:HI with numbers, e.g. controller.c=1:5") from None
         if not sep or not sep2 or not (lo_v < hi_v):
             raise ChartError(f"--chart-range {item}: expected KEY=LO:HI with LO < HI")
-        ranges[key.strip()] = (lo_v, hi_v)
-    unknown = set(ranges) - set(args.chart)
+        ranges[canonical_key(key.strip())] = (lo_v, hi_v)  # delay and delay.T are one key
+    unknown = set(ranges) - {canonical_key(key) for key in args.chart}
     if unknown:
         raise ChartError(f"--chart-range names {sorted(unknown)}, which are not --chart keys {args.chart}")
     axes = []
     for key in args.chart:
-        if key in ranges:
-            lo_v, hi_v = ranges[key]
+        if canonical_key(key) in ranges:
+            lo_v, hi_v = ranges[canonical_key(key)]
         elif key in DELAY_KEYS:
             lo_v, hi_v = 0.0, args.t_max
         else:

@@ -405,6 +405,15 @@ CASES = [
     option_case("analyze --chart-points 1", [*_ANALYZE, "--chart-points", "1"], r"argument --chart-points: .*>= 2"),
     option_case("analyze --chart on one key twice", [*_ANALYZE, "--chart", "delay", "delay.T"],
                 r"^afsmc: error: --chart: the two keys must differ, got 'delay' and 'delay\.T' \(both delay\.T\)"),
+    option_case("analyze --chart-range in the other spelling", [*_ANALYZE, "--chart", "controller.c", "delay",
+                                                                "--chart-range", "controller.c=1:2",
+                                                                "--chart-range", "delay.T=-1:2"],
+                r"^afsmc: error: --chart-range delay: delays must be >= 0 s, got -1\.0"),
+    option_case("analyze --chart-range reversed", [*_ANALYZE, "--chart", "controller.c", "delay",
+                                                   "--chart-range", "controller.c=5:1"],
+                r"^afsmc: error: --chart-range controller\.c=5:1: expected KEY=LO:HI with LO < HI"),
+    option_case("analyze --chart without a range", [*_ANALYZE, "--chart", "controller.c", "delay"],
+                r"^afsmc: error: --chart controller\.c: give its range, e\.g\. --chart-range controller\.c=LO:HI"),
     option_case("analyze --engine fmu", [*_ANALYZE, "--engine", "fmu"], r"^afsmc analyze: error: argument --engine"),
     set_case("analyze --set negative mass", ["plant.parameters.m_pole=-1"], r"plant\.parameters\.m_pole: m_pole = "
              r"-1\.0 " + _POSSIBLE, command="analyze"),
@@ -505,6 +514,7 @@ def test_bad_input_is_refused_with_its_subject_and_nothing_is_written(case, tmp_
     code, err = run_in_process(argv, capsys)
     assert code == case.code, err
     assert re.search(case.first_line, _first_line(err)), err
+    assert len(err.strip().splitlines()) == 1 or "packaged scenarios:" in err, err  # one line (and the names)
     assert "Traceback" not in err
     assert _files(tmp_path) == before
 

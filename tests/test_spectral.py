@@ -344,7 +344,10 @@ def test_analyze_spectral_writes_the_exact_spectrum_margin_crossings_and_a_chart
 def test_analyze_bad_chart_input_exits_2_with_one_line(tmp_path, capsys, args, message):
     from afsmc_blocks.cli import main
 
-    code = main(["analyze", str(MARGIN_SCENARIO), "--out", str(tmp_path / "out"), *args])
+    try:
+        code = main(["analyze", str(MARGIN_SCENARIO), "--out", str(tmp_path / "out"), *args])
+    except SystemExit as exc:  # numbers out of range are refused by the option parser
+        code = exc.code
     err = capsys.readouterr().err.strip()
     assert code == 2 and message in err and len(err.splitlines()) == 1, err
 
