@@ -200,7 +200,7 @@ def _export_fmu(args) -> int:
 
     scenario = load_scenario(args.scenario, list(args.set or []))
     if args.agent > scenario.n_agents:
-        raise ValueError(f"--agent {args.agent}: {scenario.source} has {scenario.n_agents} agents (numbered from 1)")
+        raise ValueError(f"--agent {args.agent}: {scenario.source} has agents 1..{scenario.n_agents}")
     interfaces = {"me": ("me",), "cs": ("cs",), "both": ("me", "cs")}[args.kind]
     path = export_fmu(scenario.build(), args.agent, args.out, kind=args.block, interfaces=interfaces,
                       fmi_version=args.fmi)

@@ -421,7 +421,7 @@ CASES = [
                 r"^afsmc export-fmu: error: the following arguments are required: --agent"),
     option_case("export-fmu --agent 0", [*_FMU, "--agent", "0"], r"argument --agent: must be a whole number >= 1"),
     option_case("export-fmu --agent past the agents", [*_FMU, "--agent", "9"],
-                r"^afsmc: error: --agent 9: \S*scenario\.toml has 3 agents \(numbered from 1\)"),
+                r"^afsmc: error: --agent 9: \S*scenario\.toml has agents 1\.\.3$"),
     option_case("export-fmu --fmi 4", [*_FMU, "--agent", "1", "--fmi", "4"], r"argument --fmi: invalid choice: '4'"),
     option_case("export-fmu --kind xx", [*_FMU, "--agent", "1", "--kind", "xx"], r"argument --kind: invalid choice"),
     option_case("export-fmu --block x", [*_FMU, "--agent", "1", "--block", "x"], r"argument --block: invalid choice"),
