@@ -178,3 +178,24 @@ def test_building_and_flattening_grow_as_the_agents():
     """Twice the agents, twice the memory (an N x N array anywhere would make it four times)."""
     small, large = _peak(3000), _peak(6000)
     assert 1.6 < large / small < 2.6
+
+
+@needs_gcc
+def test_an_adaptive_history_that_outgrows_the_memory_stops_the_run_with_its_sizes(tree, monkeypatch):
+    """The adaptive history grows with the steps it keeps (not known before the run): it grows within what the
+    rest of the run leaves of the memory allowed, and beyond that the run stops with the sizes, not an
+    out-of-memory kill."""
+    model = FlatNetwork(tree, None)
+    plan = plan_record(model, Record.of("summary"))
+    rest = run_bytes(model, plan, 31, method="dopri5")
+    free = simulate(tree, 0.3, engine="flat", method="dopri5", output_step=0.01, record=Record.of("summary"))
+    needed = free.history_bytes
+    # room for the estimate and the history's first block (64 steps), not for the steps of 0.3 s that it keeps
+    monkeypatch.setenv("AFSMC_MEMORY_LIMIT", str(rest.total + needed // 4))
+    with pytest.raises(MemoryEstimateError, match=r"the dopri5 delay history outgrew the memory this run may take at "
+                                                  r"t = [0-9.e-]+ s: it keeps every step back to the longest two-level "
+                                                  r"delay \([0-9.]+ s\) for [0-9]+ agents"):
+        simulate(tree, 0.3, engine="flat", method="dopri5", output_step=0.01, record=Record.of("summary"))
+    monkeypatch.setenv("AFSMC_MEMORY_LIMIT", str(rest.total + 4 * needed))
+    again = simulate(tree, 0.3, engine="flat", method="dopri5", output_step=0.01, record=Record.of("summary"))
+    np.testing.assert_array_equal(again.outputs, free.outputs)  # a budget that suffices changes nothing

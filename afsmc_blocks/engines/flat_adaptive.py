@@ -42,13 +42,13 @@ from fractions import Fraction
 import numpy as np
 
 from .. import defaults
-from ..errors import SimulationDivergedError
+from ..errors import MemoryEstimateError, SimulationDivergedError
 from ..network import Network
 from .driver import Samples, chunk_planner, drive
 from .flat_model import FlatNetwork
 from .grid import sample_grid
 from .kernel import LONG, P_DOUBLE, P_LONG, KernelNetwork
-from .memory import check_memory, run_bytes
+from .memory import available_bytes, check_memory, format_bytes, run_bytes
 from .options import RunOptions, initial_vector
 from .record import RecordPlan, plan_record
 from .result import SimulationResult
@@ -211,6 +211,8 @@ def breakpoints(delays, t_final: float, depth: int = 3) -> np.ndarray:
     return np.concatenate([times, [t_final]])
 
 
+_DOUBLE_BYTES = 8
+
 class _Adaptive(ctypes.Structure):
     """The ``Adaptive`` structure of ``flat_engine.c``, field by field."""
 
@@ -234,7 +236,7 @@ class _Adaptive(ctypes.Structure):
                 ("err_old", ctypes.c_double),
                 *[(k, P_DOUBLE) for k in ("K", "xn", "xq", "dq")],
                 *[(k, ctypes.c_long) for k in ("accepted", "rejected", "evaluations", "cap", "head", "count")],
-                *[(k, P_DOUBLE) for k in ("ht", "hh", "hd")]]
+                *[(k, P_DOUBLE) for k in ("ht", "hh", "hd")], ("cap_limit", ctypes.c_long)]
 
 
 @dataclass
@@ -307,6 +309,9 @@ class AdaptiveRun:
         What a sample keeps (default everything).
     threads : int, optional
         Threads of the kernel (default: :func:`~afsmc_blocks.engines.kernel.default_threads`).
+    history_budget : int, optional
+        Bytes the delay history may grow to (None: no limit); beyond it the run stops with
+        :class:`~afsmc_blocks.errors.MemoryEstimateError`.
 
     Attributes
     ----------
@@ -316,8 +321,9 @@ class AdaptiveRun:
 
     def __init__(self, model: FlatNetwork, method: str, *, rtol: float, atol: float, first_step: float,
                  max_step: float, sample_times: np.ndarray, plan: RecordPlan | None = None,
-                 threads: int | None = None):
+                 threads: int | None = None, history_budget: int | None = None):
         pair = PAIRS[method]
+        self.method, self.history_budget = method, history_budget
         t_final = float(sample_times[-1])
         self.compiled = compiled = KernelNetwork(model, first_step, 1, plan=plan, threads=threads)
         plan = compiled.plan
@@ -362,6 +368,8 @@ class AdaptiveRun:
                             d_max=float(taps.xtap_delay.max(initial=0.0)), n_xtap=len(taps.xtap_row), xw=xw,
                             n_ftap=len(taps.ftap_row), n_bp=len(self.arrays["bp"]), n_samples=len(sample_times),
                             t=0.0, h=min(float(first_step), h_max), err_old=1e-4, **offsets)
+        entry = _DOUBLE_BYTES * (2 + (1 + self.ad.deg) * self.ad.hist_width)
+        self.ad.cap_limit = 0 if history_budget is None else max(1, history_budget // entry)
         for name, values in self.arrays.items():
             pointer = P_LONG if values.dtype == LONG else P_DOUBLE
             setattr(self.ad, name, values.ctypes.data_as(pointer))
@@ -393,7 +401,13 @@ class AdaptiveRun:
                 f"largest error in {model.state_label(k)} = {X[k]:.6g}: the states are blowing up, a plant is at "
                 "the edge of its domain, or the network is too stiff for an explicit method")
         if code == 5:
-            raise MemoryError("the adaptive delay history could not grow (out of memory)")
+            held = self.history_bytes
+            raise MemoryEstimateError(
+                f"the {self.method} delay history outgrew the memory this run may take at t = {self.t:.6g} s: it keeps "
+                f"every step back to the longest two-level delay ({self.ad.d_max:g} s) for {self.ad.n_hist} agents, "
+                f"{self.ad.count} steps in {format_bytes(held)} (limit {format_bytes(self.history_budget)}); integrate "
+                "with method \"rk4\" (its delay ring is fixed and estimated before the run), simulate fewer agents "
+                "or shorter delays, or allow more memory ($AFSMC_MEMORY_LIMIT)")
         if code:
             self.compiled.raise_error(code, X)
 
@@ -453,11 +467,14 @@ def run_flat_adaptive(network: Network, t_final: float, options: RunOptions) -> 
     first_step, method = float(options.dt), options.method
     times = sample_grid(t_final, options.output_step if options.output_step is not None else first_step)
     plan = plan_record(model, options.record)
-    check_memory(run_bytes(model, plan, len(times), method=method), "this run")
+    estimate = run_bytes(model, plan, len(times), method=method)
+    check_memory(estimate, "this run")
+    available = available_bytes()  # the history grows with the steps it keeps: within what the rest leaves
+    budget = None if available is None else available - (estimate.total - estimate["delay history"])
     run = AdaptiveRun(model, method, rtol=defaults.RTOL if options.rtol is None else options.rtol,
                       atol=defaults.ATOL if options.atol is None else options.atol, first_step=first_step,
                       max_step=math.inf if options.max_step is None else options.max_step, sample_times=times,
-                      plan=plan, threads=options.threads)
+                      plan=plan, threads=options.threads, history_budget=budget)
     run.start(X)
     tick = first_step  # the progress bar's unit: one `dt` of simulated time
     ticks = max(1, math.ceil(t_final / tick - 1e-9))

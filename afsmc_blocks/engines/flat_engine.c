@@ -404,7 +404,8 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
  * the breakpoints (sums of delays, where the derivatives kink, and t_final) and never exceed the
  * shortest positive delay, so every time the history is asked for is already integrated. The
  * history keeps the steps back to the longest two-level delay, in a ring this file allocates and
- * grows (afsmc_adaptive_free releases it).
+ * grows (afsmc_adaptive_free releases it) within cap_limit entries, the memory the run may take:
+ * beyond it the run stops with NO_MEMORY, which the caller reports with the sizes.
  *
  * An x-tap is one (agent, delay D > 0): the agent's own terms at t - D. An f-tap is one (sender,
  * link delay T > 0): the whole packet at t - T, from its x-tap (sender, T) and the x-taps
@@ -448,6 +449,7 @@ typedef struct {
     /* the ring of accepted points (allocated here) */
     long cap, head, count;
     double *ht, *hh, *hd;  /* per entry: step start, step size, (1 + deg, hist_width) values */
+    long cap_limit;  /* the most entries the ring may hold with its growth copy (the memory budget); 0: no limit */
 } Adaptive;
 
 enum { STEP_UNDERFLOW = 4, NO_MEMORY = 5 };
@@ -478,6 +480,10 @@ static int ring_push(Adaptive *ad, double t, double h, const double *X, const do
     const long W = entry_width(ad), S = net->n_state, M = ad->stages, D = ad->deg;
     if (ad->count == ad->cap) {
         long cap = ad->cap ? 2 * ad->cap : 64;
+        if (ad->cap_limit > 0 && ad->cap + cap > ad->cap_limit)  /* old and new are held during the copy */
+            cap = ad->cap_limit - ad->cap;
+        if (cap <= ad->count)
+            return NO_MEMORY;
         double *ht = malloc(sizeof(double) * cap), *hh = malloc(sizeof(double) * cap),
                *hd = malloc(sizeof(double) * (cap * W + 1));
         if (!ht || !hh || !hd) {

@@ -4,7 +4,11 @@ The estimate counts what a run allocates: the stored samples (kept outputs, summ
 :class:`~afsmc_blocks.engines.record.RecordPlan`), the compiled kernel's arrays (the exact-delay ring
 of the fixed-step method, the work rows of every agent, the RK4 stages, or an adaptive method's
 stages, taps and the first block of its history), and, for the block engine, python-control's dense
-connection maps of the diagram. It is compared with the memory available now (``MemAvailable`` of
+connection maps of the diagram. An adaptive method's history grows with the steps it keeps back to
+the longest two-level delay, which is known only as the run goes: it grows within what the rest of
+the estimate leaves, and a run whose history would outgrow that stops with
+:class:`~afsmc_blocks.errors.MemoryEstimateError` and the sizes (a deep tree of 10^5 quadrotors keeps
+11 GiB for 1 s of dopri5, a star 60 KiB). The estimate is compared with the memory available now (``MemAvailable`` of
 ``/proc/meminfo``, or ``$AFSMC_MEMORY_LIMIT`` when it is set, e.g. ``4G``); a run above it raises
 :class:`~afsmc_blocks.errors.MemoryEstimateError`, which the command line reports with exit code 2,
 before anything is allocated or written.
