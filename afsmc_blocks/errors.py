@@ -79,10 +79,14 @@ class SimulationDivergedError(AFSMCError):
         The agent concerned (numbered from 1), when known.
     cause : str
         What happened.
+    partial : SimulationResult or None
+        The samples up to the last finite one, when the engine kept them (set by the engines of
+        :func:`afsmc_blocks.simulate`; None otherwise).
     """
 
     def __init__(self, time: float, agent: int | None, cause: str):
         self.time, self.agent, self.cause = float(time), agent, cause
+        self.partial = None
         who = f"agent {agent}" if agent is not None else "the network"
         super().__init__(f"simulation diverged at t = {time:.6g} s in {who}: {cause}")
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import defaults
-from ..errors import CompiledBackendError
+from ..errors import CompiledBackendError, SimulationDivergedError
 from ..network import Network
 from .flat_adaptive import ADAPTIVE_METHODS
 from .grid import check_horizon
@@ -352,7 +352,8 @@ def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk
     ------
     SimulationDivergedError
         When a state becomes non-finite, a plant leaves its domain or ``Phi`` becomes singular
-        (with time and agent; the same from every engine).
+        (with time and agent; the same from every engine); its ``partial`` holds the samples up to
+        the last finite one (the fixed-step and adaptive engines of this package; None from others).
     DelayError
         If the delays have no common step (fixed-step methods).
     CompiledBackendError
@@ -400,12 +401,17 @@ def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk
                          advice="run the flat engine (engine=\"flat\", the default of afsmc) instead")
         system = model.system if isinstance(model, Network) else model
         start = model.initial_state() if isinstance(model, Network) else diagram_start(system)
-        result = chosen.run((system, start), float(t_final), options)
+        run = (system, start)
     else:
-        result = chosen.run(model, float(t_final), options)
-    if chosen.records or record is None or not isinstance(model, Network):
-        return result
-    return select(result, record, model.n_agents, model.reference)
+        run = model
+    cut = not (chosen.records or record is None or not isinstance(model, Network))
+    try:
+        result = chosen.run(run, float(t_final), options)
+    except SimulationDivergedError as exc:  # the trajectory up to the blow-up keeps what the run keeps
+        if cut and getattr(exc, "partial", None) is not None:
+            exc.partial = select(exc.partial, record, model.n_agents, model.reference)
+        raise
+    return select(result, record, model.n_agents, model.reference) if cut else result
 
 
 def simulate_flat(network: Network, t_final: float, **options) -> SimulationResult:

@@ -3,25 +3,45 @@
 An engine advances its integration in chunks (:func:`drive`); between chunks the progress bar
 moves, and Ctrl-C stops the run with the finished samples kept (``result.interrupted``). The
 compiled engines size their chunks to a wall time (:func:`chunk_planner`) so that a C call never
-holds the interpreter for long.
+holds the interpreter for long. A run that diverges raises
+:class:`~afsmc_blocks.errors.SimulationDivergedError` with the samples up to the last finite one
+in its ``partial`` (:meth:`Samples.result`). Inside :func:`interrupts_propagate` (the commands whose
+output would be wrong with a cut-short run: ``afsmc analyze``, ``reproduce``), Ctrl-C goes on
+as :class:`KeyboardInterrupt` instead.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import SimulationDivergedError
 from .result import SimulationResult
 
-__all__ = ["drive", "Position", "Samples", "chunk_planner", "CHUNK_SECONDS"]
+__all__ = ["drive", "Position", "Samples", "chunk_planner", "interrupts_propagate", "CHUNK_SECONDS"]
 
 #: Target wall time of one call of a compiled engine: long enough to make the Python around it
 #: negligible, short enough for a live progress bar and a prompt Ctrl-C.
 CHUNK_SECONDS = 0.1
+
+
+_PROPAGATE = contextvars.ContextVar("afsmc_interrupts_propagate", default=False)
+
+
+@contextlib.contextmanager
+def interrupts_propagate() -> Iterator[None]:
+    """Within this block, Ctrl-C stops a run with :class:`KeyboardInterrupt` rather than returning its samples."""
+    token = _PROPAGATE.set(True)
+    try:
+        yield
+    finally:
+        _PROPAGATE.reset(token)
 
 
 class Position:
@@ -56,6 +76,11 @@ def drive(advance: Callable, finish: Callable, n_steps: int, h: float, *, progre
     -------
     steps, interrupted : int, bool
         The step reached (``n_steps`` when the run finished) and whether Ctrl-C stopped it.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        For Ctrl-C inside :func:`interrupts_propagate`.
     """
     position = position if position is not None else Position()
     bar = None
@@ -75,6 +100,8 @@ def drive(advance: Callable, finish: Callable, n_steps: int, h: float, *, progre
         position.step = n_steps
         finish()
     except KeyboardInterrupt:
+        if _PROPAGATE.get():
+            raise
         interrupted = True
         warnings.warn(f"simulation interrupted at t = {position.step * h:.4g} s; returning the samples so far",
                       stacklevel=4)
@@ -96,6 +123,8 @@ class Samples:
         True if Ctrl-C stopped the run.
     evaluations : int
         Right-hand-side evaluations made.
+    diverged : SimulationDivergedError or None
+        The divergence that stopped the run, if any (:meth:`result` raises it).
     """
 
     times: list
@@ -103,6 +132,7 @@ class Samples:
     states: list
     interrupted: bool
     evaluations: int
+    diverged: SimulationDivergedError | None = None
 
     def result(self, output_labels: Sequence[str], state_labels: Sequence[str], step: float,
                **extra) -> SimulationResult:
@@ -117,11 +147,34 @@ class Samples:
         **extra
             Further fields of :class:`SimulationResult` (``steps`` defaults to a quarter of the
             evaluations: RK4 makes four a step).
+
+        Raises
+        ------
+        SimulationDivergedError
+            :attr:`diverged`, with ``partial`` set to the samples up to the last one whose outputs
+            and states are all finite (None when there is none).
         """
         extra.setdefault("steps", self.evaluations // 4)
+        if self.diverged is not None:
+            self.diverged.partial = self._finite_part(output_labels, state_labels, step, extra)
+            raise self.diverged
         return SimulationResult(t=np.asarray(self.times), outputs=np.asarray(self.outputs),
                                 states=np.asarray(self.states), output_labels=list(output_labels),
                                 state_labels=list(state_labels), step=step, interrupted=self.interrupted, **extra)
+
+    def _finite_part(self, output_labels, state_labels, step: float, extra: dict) -> SimulationResult | None:
+        """The samples up to the last one whose outputs and states are all finite (None: not one)."""
+        count = min(len(self.times), len(self.outputs), len(self.states))  # a sample cut short by the blow-up
+        t = np.asarray(self.times[:count], dtype=float)
+        outputs = np.asarray(self.outputs[:count], dtype=float).reshape(count, len(output_labels))
+        states = np.asarray(self.states[:count], dtype=float).reshape(count, len(state_labels))
+        finite = np.isfinite(outputs).all(axis=1) & np.isfinite(states).all(axis=1)
+        count = count if finite.all() else int(np.argmin(finite))
+        if count == 0:
+            return None
+        return SimulationResult(t=t[:count], outputs=outputs[:count], states=states[:count],
+                                output_labels=list(output_labels), state_labels=list(state_labels), step=step,
+                                **extra)
 
 
 def chunk_planner(target: float = CHUNK_SECONDS) -> Callable[[int], int]:

@@ -271,5 +271,8 @@ def run_rk4_events(evaluate: Callable, clock: dict, record: Callable, events: Di
     def chunk(done: int) -> int:
         return n_steps if stop[0] is not None else 50
 
-    _, interrupted = drive(advance, finish, n_steps, h, progress=progress, chunk=chunk)
+    try:
+        _, interrupted = drive(advance, finish, n_steps, h, progress=progress, chunk=chunk)
+    except SimulationDivergedError as exc:  # the samples so far go with it (Samples.result)
+        return Samples(times, outs, states, False, count[0], diverged=exc), stop[0]
     return Samples(times, outs, states, interrupted, count[0]), stop[0]

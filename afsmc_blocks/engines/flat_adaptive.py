@@ -473,12 +473,16 @@ def run_flat_adaptive(network: Network, t_final: float, options: RunOptions) -> 
         def step(self, value: int) -> None:
             pass  # the kernel keeps it
 
-    _, interrupted = drive(lambda n0, n1, _: run.advance(X, t_final if n1 >= ticks else n1 * tick),
-                           lambda: None, ticks, tick, progress=options.progress, chunk=chunk_planner(),
-                           position=Position())
+    diverged, interrupted = None, False
+    try:
+        _, interrupted = drive(lambda n0, n1, _: run.advance(X, t_final if n1 >= ticks else n1 * tick),
+                               lambda: None, ticks, tick, progress=options.progress, chunk=chunk_planner(),
+                               position=Position())
+    except SimulationDivergedError as exc:  # the samples so far go with it (Samples.result)
+        diverged = exc
     k = run.samples
     accepted, rejected, evaluations = run.counts
-    samples = Samples(run.t_out[:k], run.y_out[:k], run.x_out[:k], interrupted, evaluations)
+    samples = Samples(run.t_out[:k], run.y_out[:k], run.x_out[:k], interrupted, evaluations, diverged=diverged)
     return samples.result(plan.output_labels, plan.state_labels, run.t / max(accepted, 1),
                           rhs_evaluations=evaluations, history_bytes=run.history_bytes, backend="c", method=method,
                           steps=accepted, rejected_steps=rejected, engine="flat")

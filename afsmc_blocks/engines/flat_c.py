@@ -13,6 +13,7 @@ import ctypes
 
 import numpy as np
 
+from ..errors import SimulationDivergedError
 from ..network import Network
 from .driver import Samples, chunk_planner, drive
 from .flat_model import FlatNetwork
@@ -77,10 +78,15 @@ def run_flat_c(network: Network, t_final: float, options: RunOptions) -> Simulat
         def step(self, value: int) -> None:
             pass  # the kernel keeps it
 
-    steps, interrupted = drive(lambda n0, n1, _: advance(n0, n1, False),
-                               lambda: advance(grid.n_steps, grid.n_steps, True), grid.n_steps, grid.h,
-                               progress=options.progress, chunk=chunk_planner(), position=KernelPosition())
+    diverged = None
+    try:
+        steps, interrupted = drive(lambda n0, n1, _: advance(n0, n1, False),
+                                   lambda: advance(grid.n_steps, grid.n_steps, True), grid.n_steps, grid.h,
+                                   progress=options.progress, chunk=chunk_planner(), position=KernelPosition())
+    except SimulationDivergedError as exc:  # the samples so far go with it (Samples.result)
+        diverged, steps, interrupted = exc, int(bound.progress[0]), False
     k = bound.samples
-    samples = Samples(t_out[:k], y_out[:k], x_out[:k], interrupted, 4 * steps + (1 if not interrupted else 0))
+    samples = Samples(t_out[:k], y_out[:k], x_out[:k], interrupted, 4 * steps + (1 if not interrupted else 0),
+                      diverged=diverged)
     return samples.result(plan.output_labels, plan.state_labels, grid.h, rhs_evaluations=samples.evaluations + 1,
                           history_bytes=bound.history_bytes, backend="c", engine="flat")

@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..errors import SimulationDivergedError
 from .driver import Position, Samples, drive
 
 __all__ = ["run_rk4"]
@@ -42,6 +43,8 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, stride: int,
     Returns
     -------
     Samples
+        With ``diverged`` set when ``check`` or ``stage`` raised
+        :class:`~afsmc_blocks.errors.SimulationDivergedError` (:meth:`Samples.result` raises it).
     """
     times, outs, states = [], [], []
     current = [x]
@@ -71,5 +74,8 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, stride: int,
         outs.append(sample(aux))
         states.append(x.copy())
 
-    n, interrupted = drive(advance, finish, n_steps, h, progress=progress, chunk=lambda n0: 100)
+    try:
+        n, interrupted = drive(advance, finish, n_steps, h, progress=progress, chunk=lambda n0: 100)
+    except SimulationDivergedError as exc:  # the samples so far go with it (Samples.result)
+        return Samples(times, outs, states, False, 0, diverged=exc)
     return Samples(times, outs, states, interrupted, 4 * n + (1 if not interrupted else 0))
