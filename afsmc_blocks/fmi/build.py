@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 import zipfile
 from pathlib import Path
 
 from ..codegen_c import run_compiler
+from ..output_folder import output_file
 from ..resources import FMU_TEMPLATES_PACKAGE, packaged_folder
 from .errors import FMUBuildError
 
@@ -146,16 +146,9 @@ def zip_directory(folder: Path, target: Path) -> Path:
     folder : Path
     target : Path
     """
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".fmu.part", dir=target.parent)
-    os.close(fd)
-    try:
+    with output_file(target) as tmp:  # the umask's mode; an existing file stays until the new one is whole
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(folder.rglob("*")):
                 if path.is_file():
                     zf.write(path, path.relative_to(folder).as_posix())
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return target

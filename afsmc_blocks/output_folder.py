@@ -1,0 +1,217 @@
+"""Output folders and files written as one transaction: the whole new output, or the old one untouched.
+
+A command that writes a folder (``afsmc run``, ``analyze``, ``reproduce``) writes into a temporary
+sibling ``.<name>.partial-<pid>`` in the same parent and, once everything is written, puts it in
+place of the target (:func:`output_folder`): the previous folder is renamed aside, the new one
+renamed in, the previous one deleted. When anything fails or is interrupted before that, the
+temporary folder is removed and the previous folder is left as it was. A single file (``afsmc
+export-fmu``) is written the same way (:func:`output_file`: a temporary sibling and
+:func:`os.replace`), with the mode the umask gives a new file.
+
+:func:`check_folder` and :func:`check_file` check an output path before any work is done, so that a
+path that cannot be written is refused at once (:class:`OutputPathError`, naming the option and the
+value) rather than after a long simulation.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+from .errors import AFSMCError
+
+__all__ = ["OutputPathError", "check_folder", "check_file", "output_folder", "output_file"]
+
+
+class OutputPathError(AFSMCError, ValueError):
+    """An output path that cannot be written (the message names the option, the value and what to change)."""
+
+
+def _existing_ancestor(path: Path, option: str, wanted: str) -> Path:
+    """The nearest folder above ``path`` that exists; an error when a file stands in the way."""
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputPathError(f"{option} {path}: {parent} is a file, so no {wanted} can be made under it; "
+                                      "give a path in a folder")
+            return parent
+    return Path(".")
+
+
+def _check_writable(path: Path, option: str, wanted: str) -> None:
+    ancestor = _existing_ancestor(path, option, wanted)
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{option} {path}: cannot write in {ancestor} (permission denied); give a path in a "
+                              "folder you can write to")
+
+
+def check_folder(path, option: str = "--out") -> Path:
+    """Check that a folder can be written at ``path`` (a new one, or replacing an existing folder).
+
+    Parameters
+    ----------
+    path : path-like
+        The output folder.
+    option : str
+        How the user gave it (``--out``), for the message.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    OutputPathError
+        When ``path`` is an existing file, lies under a file, or its parent cannot be written.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OutputPathError(f"{option} {path}: is a file, not a folder; give a folder (or move the file away)")
+    _check_writable(path, option, "folder")
+    return path
+
+
+def check_file(path, option: str = "--out", suffix: str | None = None) -> Path:
+    """Check that a file can be written at ``path`` (a new one, or replacing an existing file).
+
+    Parameters
+    ----------
+    path : path-like
+        The output file.
+    option : str
+        How the user gave it (``--out``), for the message.
+    suffix : str, optional
+        The suffix the file must have (``.fmu``).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    OutputPathError
+        When the suffix is wrong, ``path`` is an existing folder, lies under a file, or its folder
+        cannot be written.
+    """
+    path = Path(path)
+    if suffix is not None and path.suffix != suffix:
+        raise OutputPathError(f"{option} {path}: the file must end in {suffix} (e.g. {option} "
+                              f"{path.with_suffix(suffix).name if path.name else 'agent' + suffix})")
+    if path.is_dir():
+        raise OutputPathError(f"{option} {path}: is a folder, not a file; give a file name, e.g. {option} "
+                              f"{path / ('out' + (suffix or ''))}")
+    _check_writable(path, option, "file")
+    return path
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        with contextlib.suppress(FileNotFoundError):
+            path.unlink()
+
+
+def _make_parents(folder: Path) -> list[Path]:
+    """Create ``folder`` and its missing parents; return those created, deepest first."""
+    created = []
+    for parent in (folder, *folder.parents):
+        if parent.exists():
+            break
+        created.append(parent)
+    folder.mkdir(parents=True, exist_ok=True)
+    return created
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove the parents :func:`_make_parents` created, when nothing else came into them."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
+
+
+def _replace_folder(temporary: Path, target: Path) -> None:
+    """Put ``temporary`` in place of ``target``: the old one aside, the new one in, the old one deleted."""
+    if not target.exists():
+        os.rename(temporary, target)
+        return
+    aside = target.parent / f".{target.name}.previous-{os.getpid()}"
+    _remove(aside)
+    os.rename(target, aside)
+    try:
+        os.rename(temporary, target)
+    except BaseException:
+        os.rename(aside, target)  # the previous folder back, whole
+        raise
+    _remove(aside)
+
+
+@contextlib.contextmanager
+def output_folder(path) -> Iterator[Path]:
+    """Write a folder as one transaction: yield a temporary sibling, and put it in place on success.
+
+    Parameters
+    ----------
+    path : path-like
+        The folder wanted (its parents are created).
+
+    Yields
+    ------
+    Path
+        The temporary folder to write into (``.<name>.partial-<pid>`` beside ``path``).
+
+    Notes
+    -----
+    On success an existing folder at ``path`` is replaced whole; on any exception (also
+    :class:`KeyboardInterrupt`) the temporary folder is removed, and so are the parents it created, and
+    ``path`` is left as it was.
+    """
+    target = Path(path)
+    created = _make_parents(target.parent)
+    temporary = target.parent / f".{target.name}.partial-{os.getpid()}"
+    _remove(temporary)
+    temporary.mkdir()
+    try:
+        yield temporary
+        _replace_folder(temporary, target)
+    except BaseException:
+        _remove(temporary)
+        _remove_empty(created)
+        raise
+
+
+@contextlib.contextmanager
+def output_file(path) -> Iterator[Path]:
+    """Write a file as one transaction: yield a temporary sibling, and :func:`os.replace` it on success.
+
+    Parameters
+    ----------
+    path : path-like
+        The file wanted (its folder is created).
+
+    Yields
+    ------
+    Path
+        The temporary file to write (``.<name>.partial-<pid>`` beside ``path``; not yet created).
+
+    Notes
+    -----
+    The file gets the mode the umask gives a new file. On any exception the temporary file (and the
+    parents created for it) are removed and an existing file at ``path`` is left as it was.
+    """
+    target = Path(path)
+    created = _make_parents(target.parent)
+    temporary = target.parent / f".{target.name}.partial-{os.getpid()}"
+    _remove(temporary)
+    try:
+        yield temporary
+        os.replace(temporary, target)
+    except BaseException:
+        _remove(temporary)
+        _remove_empty(created)
+        raise
