@@ -352,11 +352,19 @@ def _run_companion(network: Network, run: SimulationResult, settings: Integratio
     run kept (``record``).
 
     A fixed-step companion at half the step then stores every other step (twice the run's stride), so
-    the two share every sample time.
+    the two share every sample time. Ctrl-C during it stops the whole run (:func:`_completed`).
     """
     spacing = float(run.t[1] - run.t[0]) if len(run.t) > 1 else None
-    return simulate(network, float(run.t[-1]), engine="flat", output_step=spacing, record=record,
-                    **settings.options())
+    return _completed(simulate(network, float(run.t[-1]), engine="flat", output_step=spacing, record=record,
+                               **settings.options()))
+
+
+def _completed(run: SimulationResult) -> SimulationResult:
+    """``run``, or :class:`KeyboardInterrupt` again when Ctrl-C stopped it: a cut-short companion or trial would
+    give a wrong estimate, so the interrupt stops the run it serves."""
+    if run.interrupted:
+        raise KeyboardInterrupt(f"interrupted at t = {run.t[-1] if len(run.t) else 0.0:.4g} s of an accuracy run")
+    return run
 
 
 def estimate_accuracy(network: Network, result: SimulationResult | None, integration: Integration, *,
@@ -449,7 +457,8 @@ def _trial(network: Network, settings: Integration, t_final: float, output_step:
            record: Record | None = None):
     """A trial pair: the run at ``settings`` and its companion; the estimated error in the positions."""
     try:
-        run = simulate(network, t_final, engine="flat", output_step=output_step, record=record, **settings.options())
+        run = _completed(simulate(network, t_final, engine="flat", output_step=output_step, record=record,
+                                  **settings.options()))
         partner, factor, _ = _companion(settings, run.step, "flat")
         twin = _run_companion(network, run, partner, record)
     except SimulationDivergedError:

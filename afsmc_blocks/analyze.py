@@ -10,6 +10,7 @@ import numpy as np
 
 from . import analysis as an
 from .engines import simulate
+from .output_folder import output_folder
 from .scenario import Scenario
 
 __all__ = ["analyze_scenario", "METHODS"]
@@ -152,11 +153,10 @@ def analyze_scenario(scenario: Scenario, out_dir=None, *, order: int = 4, delays
                                         "unstable_roots": exact.unstable.tolist(), "converged": exact.converged,
                                         "consistent": exact.consistent, "notes": exact.notes}
     if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "analysis.json").write_text(json.dumps(doc, indent=2))
-        _plots(out, network, pade, lin, frozen, sweep, orders)
-        _spectrum_plot(out, spectrum, frozen)
+        with output_folder(out_dir) as out:  # a previous analysis there is replaced whole, or not at all
+            (out / "analysis.json").write_text(json.dumps(doc, indent=2))
+            _plots(out, network, pade, lin, frozen, sweep, orders)
+            _spectrum_plot(out, spectrum, frozen)
     return doc
 
 

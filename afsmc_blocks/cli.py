@@ -1,26 +1,83 @@
 """The ``afsmc`` command line: run scenarios and reproduce the paper.
 
-Exit codes: 0 success, 2 bad input (nothing is written), 3 the simulation diverged, 4 a run that did not
-reach its requested accuracy (``--accuracy``, ``simulation.accuracy``; everything is written and metrics.json
-says how far it got), 1 a sweep whose workers could not go on (resumable), 130 a sweep interrupted by Ctrl-C
-(resumable).
+Exit codes: 0 success, 2 bad input (nothing is written; also an output path that cannot be written,
+checked before any work), 3 the simulation diverged (the run folder holds the trajectories up to the
+blow-up), 4 a run that did not reach its requested accuracy (``--accuracy``, ``simulation.accuracy``;
+everything is written and metrics.json says how far it got), 1 a sweep whose workers could not go on
+(resumable), 130 interrupted by Ctrl-C (SIGINT) and 143 by SIGTERM: nothing is written and a previous
+output is left as it was (``afsmc run --keep-partial`` writes the samples so far, labelled
+``"status": "interrupted"``); an interrupted sweep resumes when rerun.
+
+Every command writes its folder (or file) as one transaction (:mod:`afsmc_blocks.output_folder`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from .engines import BACKENDS, METHODS
 from .scenario import ENGINES
 from .settings import VARIANTS
 
-__all__ = ["main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_INACCURATE"]
+__all__ = ["main", "EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_INACCURATE",
+           "EXIT_TERMINATED"]
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 1, 130
 #: A run whose estimated error is above the accuracy it was asked for (results written).
 EXIT_INACCURATE = 4
+#: Stopped by SIGTERM (``kill PID``): 128 + 15, as a shell reports it.
+EXIT_TERMINATED = 143
+
+_SIGNAL_NAMES = {signal.SIGINT: "Ctrl-C (SIGINT)", signal.SIGTERM: "SIGTERM"}
+
+
+class _Signals:
+    """The signal that stopped the command, if any (set by the handler :func:`_stop_on_signals` installs)."""
+
+    received: int | None = None
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_TERMINATED if self.received == signal.SIGTERM else EXIT_INTERRUPTED
+
+    @property
+    def name(self) -> str:
+        return _SIGNAL_NAMES.get(self.received, _SIGNAL_NAMES[signal.SIGINT])
+
+
+_SIGNALS = _Signals()
+
+
+@contextlib.contextmanager
+def _stop_on_signals() -> Iterator[_Signals]:
+    """SIGINT and SIGTERM both stop the command as Ctrl-C does (:class:`KeyboardInterrupt`); the handlers
+    before are restored afterwards."""
+
+    def handler(signum, frame):
+        _SIGNALS.received = signum
+        raise KeyboardInterrupt(_SIGNAL_NAMES[signum])
+
+    _SIGNALS.received = None
+    previous = {sig: signal.getsignal(sig) for sig in _SIGNAL_NAMES}
+    for sig in _SIGNAL_NAMES:
+        signal.signal(sig, handler)
+    try:
+        yield _SIGNALS
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def _out_folder(args, default: Path) -> Path:
+    """``--out`` (or the default), checked before any work (:func:`~afsmc_blocks.output_folder.check_folder`)."""
+    from .output_folder import check_folder
+
+    return check_folder(Path(args.out) if args.out else default)
 
 
 def _overrides(args) -> list[str]:
@@ -43,18 +100,34 @@ def _run(args) -> int:
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, _overrides(args))
-    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    out = _out_folder(args, Path("runs") / scenario.name)
     print(f"{scenario.name}: {scenario.description or scenario.plant} — {scenario.n_agents} agents, "
           f"controller {scenario.settings.variant}, engine {scenario.resolved_engine()}, horizon {scenario.horizon} s")
-    outcome = run_scenario(scenario, out, progress=True, backend=args.backend)
+    outcome = run_scenario(scenario, out, progress=True, backend=args.backend, keep_partial=args.keep_partial,
+                           command=args.command_line)
+    timing = outcome.document["timing"]
+    took = (f"build {timing['build_s']:.2f} s, simulate {timing['simulate_s']:.2f} s, accuracy estimate "
+            f"{timing['accuracy_s']:.2f} s")
+    if outcome.interrupted:
+        reached = f"t = {outcome.t_end:.6g} s of {scenario.horizon:g} s"
+        if args.keep_partial:
+            print(outcome.table())
+            print(f"INTERRUPTED at {reached}: {took}; wrote the partial run to {out}/ "
+                  "(metrics.json: \"status\": \"interrupted\")")
+        else:
+            print(f"INTERRUPTED at {reached}: {took}; nothing written, {out}/ is as it was (--keep-partial "
+                  "writes the samples so far)")
+        print(f"afsmc: interrupted by {_SIGNALS.name}", file=sys.stderr)
+        return _SIGNALS.exit_code
     print(outcome.table())
     print(outcome.accuracy_summary())
-    timing = outcome.document["timing"]
-    print(f"build {timing['build_s']:.2f} s, simulate {timing['simulate_s']:.2f} s, accuracy estimate "
-          f"{timing['accuracy_s']:.2f} s; wrote {out}/")
     if outcome.diverged:
+        kept = "the trajectories up to it, the plots and" if outcome.partial is not None else "only"
+        print(f"DIVERGED at t = {outcome.error.time:.6g} s of {scenario.horizon:g} s: {took}; wrote {kept} "
+              f"metrics.json to {out}/")
         print(f"afsmc: {outcome.error}", file=sys.stderr)
         return EXIT_DIVERGED
+    print(f"{took}; wrote {out}/")
     if outcome.accuracy_reached is False:
         print(f"afsmc: {outcome.document['accuracy']['warning']}", file=sys.stderr)
         return EXIT_INACCURATE
@@ -64,23 +137,33 @@ def _run(args) -> int:
 def _reproduce(args) -> int:
     from .reproduce import reproduce
 
-    report = reproduce(args.out, diagrams=args.diagrams, horizon=args.horizon, engine=args.engine,
-                       progress=sys.stderr.isatty())
+    report = reproduce(_out_folder(args, Path("runs/reproduce")), diagrams=args.diagrams, horizon=args.horizon,
+                       engine=args.engine, progress=sys.stderr.isatty())
     print(f"wrote {report}")
     return EXIT_OK
 
 
 def _analyze(args) -> int:
-    from .analyze import analyze_scenario
+    from .output_folder import output_folder
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, _overrides(args))
-    out = Path(args.out) if args.out else Path("runs") / scenario.name / "analysis"
+    out = _out_folder(args, Path("runs") / scenario.name / "analysis")
     chart_axes = _chart_axes(args) if args.chart else None
     if chart_axes is not None:  # an unknown key or a bad value fails now, before the analysis runs
         load_scenario(args.scenario, _overrides(args) + [f"{chart_axes[0]}={float(chart_axes[1][0])!r}",
                                                          f"{chart_axes[2]}={float(chart_axes[3][0])!r}"])
-    doc = analyze_scenario(scenario, out, order=args.order, t_max=args.t_max, grid=args.grid,
+    with output_folder(out) as folder:  # the analysis and its chart, replacing a previous one whole
+        _analyze_into(args, scenario, folder, chart_axes)
+    print(f"wrote {out}/")
+    return EXIT_OK
+
+
+def _analyze_into(args, scenario, folder: Path, chart_axes) -> None:
+    from .analyze import analyze_scenario
+    from .scenario import load_scenario
+
+    doc = analyze_scenario(scenario, folder, order=args.order, t_max=args.t_max, grid=args.grid,
                            confirm_horizon=args.confirm_horizon, engine=args.engine, orders=args.orders,
                            method=args.analysis_method, count=args.count)
     point = doc["point"]
@@ -106,11 +189,9 @@ def _analyze(args) -> int:
         base = _overrides(args)
         chart = stability_chart(lambda extra: load_scenario(args.scenario, base + extra), *chart_axes,
                                 engine=args.engine, count=args.count, progress=print)
-        files = chart.write(out)
+        files = chart.write(folder)
         print(f"chart {chart_axes[0]} x {chart_axes[2]}: {chart.stable.sum()} of {chart.stable.size} points stable, "
               f"{chart.seconds:.1f} s; wrote {', '.join(f.name for f in files)}")
-    print(f"wrote {out}/")
-    return EXIT_OK
 
 
 def _chart_axes(args):
@@ -151,9 +232,12 @@ def _chart_axes(args):
 
 def _export_fmu(args) -> int:
     from .fmi import export_fmu
+    from .output_folder import check_file
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, list(args.set or []))
+    if args.out is not None:  # before the code generation and the compiler
+        check_file(args.out, "--out", suffix=".fmu")
     interfaces = {"me": ("me",), "cs": ("cs",), "both": ("me", "cs")}[args.kind]
     path = export_fmu(scenario.build(), args.agent, args.out, kind=args.block, interfaces=interfaces,
                       fmi_version=args.fmi)
@@ -227,14 +311,17 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="afsmc", description="Synchronised adaptive fuzzy sliding-mode control of networked under-actuated "
         "systems under communication delay.",
-        epilog="Exit codes: 0 success, 2 bad input (nothing written), 3 simulation diverged, 4 requested accuracy "
-        "not reached (results written); sweeps: 130 interrupted, 1 workers failed (both resumable).")
+        epilog="Exit codes: 0 success, 2 bad input or an output path that cannot be written (nothing written), "
+        "3 simulation diverged (the run up to it written), 4 requested accuracy not reached (results written), "
+        "130 Ctrl-C, 143 SIGTERM (nothing written, a previous output left as it was; run --keep-partial writes "
+        "the samples so far); sweeps: 130 interrupted, 1 workers failed (both resumable).")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     run = sub.add_parser("run", help="simulate one scenario and write its run folder",
                          description="Simulate a scenario: a TOML file, or the name of a packaged scenario "
                          f"({', '.join(_names('scenario'))}). Writes trajectories.csv, metrics.json, "
-                         "consensus.png and sync_error.png into --out (default runs/<scenario-name>/).")
+                         "scenario.toml, consensus.png and sync_error.png into --out (default "
+                         "runs/<scenario-name>/), replacing a previous run there whole once the new one is complete.")
     run.add_argument("scenario", help=_SCENARIO_HELP)
     run.add_argument("--out", help="output folder (default: runs/<scenario-name>/)")
     run.add_argument("--controller", choices=VARIANTS, help="controller variant (overrides controller.variant)")
@@ -252,6 +339,10 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--threads", type=int, metavar="N",
                      help="threads of the flat engine's C backend (overrides simulation.threads; default: the cores; "
                           "they pay from a few thousand agents on, with the same results for any N)")
+    run.add_argument("--keep-partial", dest="keep_partial", action="store_true",
+                     help="when Ctrl-C or SIGTERM stops the run, write the samples so far into --out, labelled "
+                          "\"status\": \"interrupted\" in metrics.json (replacing a previous run there); by default "
+                          "an interrupted run writes nothing and leaves --out as it was")
     run.add_argument("--set", action="append", metavar="KEY=VALUE",
                      help="override a scenario key (dotted, TOML value; agents[k].initial.x for agent k), as a sweep "
                           "axis does; short forms: delay=T (= delay.T: every link, replacing delay.links), "
@@ -345,9 +436,28 @@ def main(argv=None) -> int:
     argv : list of str, optional
         Arguments (default: ``sys.argv[1:]``).
     """
+    args = _parser().parse_args(argv)
+    args.command_line = ["afsmc", *argv] if argv is not None else list(sys.argv)
+    if args.command == "sweep":  # sweeps handle their own signals (and resume)
+        return _handle(args)
+    from .engines.driver import interrupts_propagate
+
+    with _stop_on_signals() as received:
+        try:
+            if args.command == "run":  # a run keeps the samples so far (--keep-partial)
+                return _handle(args)
+            with interrupts_propagate():  # a cut-short simulation would make a wrong analysis or report
+                return _handle(args)
+        except KeyboardInterrupt:
+            print(f"afsmc: interrupted by {received.name}; nothing written, the output is as it was",
+                  file=sys.stderr)
+            return received.exit_code
+
+
+def _handle(args) -> int:
+    """The command's handler, with the package's errors turned into messages and exit codes."""
     from .errors import AFSMCError, SimulationDivergedError
 
-    args = _parser().parse_args(argv)
     try:
         return args.handler(args)
     except SimulationDivergedError as exc:

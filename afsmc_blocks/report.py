@@ -177,7 +177,7 @@ _CURVES = 100
 
 
 def plot_network(network: Network, result: SimulationResult, out_dir, title: str = "",
-                 channel_names=None) -> list[Path]:
+                 channel_names=None, marker_time: float | None = None) -> list[Path]:
     """Consensus variables of the agents (one panel per channel) and E(t) on a log axis.
 
     With the summary of a large network (:mod:`afsmc_blocks.engines.record`), the first plot shows the
@@ -194,6 +194,8 @@ def plot_network(network: Network, result: SimulationResult, out_dir, title: str
         Figure title.
     channel_names : sequence of str, optional
         Names of the channels.
+    marker_time : float, optional
+        A time marked by a vertical line on every panel: where a diverged run blew up.
 
     Returns
     -------
@@ -219,6 +221,7 @@ def plot_network(network: Network, result: SimulationResult, out_dir, title: str
         ax.axhline(network.reference[k], color="k", lw=0.8, ls="--", label="desired")
         ax.set_ylabel(f"$x^1$ [{channel_names[k] if channel_names else k}]")
         ax.grid(alpha=0.3)
+        _mark(ax, marker_time)
     if len(kept) <= 20 or band:
         axes[0, 0].legend(loc="best", fontsize=8)
     axes[-1, 0].set_xlabel("t (s)")
@@ -240,8 +243,17 @@ def plot_network(network: Network, result: SimulationResult, out_dir, title: str
     ax.set_ylabel("E(t)")
     ax.set_title("synchronisation error against the leader")
     ax.grid(alpha=0.3, which="both")
+    _mark(ax, marker_time)
+    if marker_time is not None:
+        ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     paths.append(out / "sync_error.png")
     fig.savefig(paths[1], dpi=120)
     plt.close(fig)
     return paths
+
+
+def _mark(ax, marker_time: float | None) -> None:
+    """The divergence time as a red vertical line (nothing without one)."""
+    if marker_time is not None:
+        ax.axvline(marker_time, color="tab:red", lw=1.2, ls=":", label=f"diverged at t = {marker_time:.6g} s")

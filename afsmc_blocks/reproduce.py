@@ -16,6 +16,7 @@ from . import defaults
 from .accuracy import joint_error
 from .digits import DIGITS_NOTE, format_error, format_measured
 from .metrics import reduced_percentage
+from .output_folder import output_folder
 from .run import RunOutcome, run_scenario
 from .scenario import load_scenario, packaged_diagrams
 
@@ -266,14 +267,16 @@ def reproduce(out_dir, *, diagrams=None, horizon: float | None = None, engine: s
                 scenario = load_scenario(folder / exp.scenario, overrides)
             plans.append((exp, controller, scenario))
     outcomes: dict[tuple[str, str], RunOutcome] = {}
-    for exp, controller, scenario in plans:
-        outcome = run_scenario(scenario, out / exp.key / controller, progress=progress, engine=engine)
-        outcomes[exp.key, controller] = outcome
-        status = "diverged" if outcome.diverged else f"E(t_f) = {outcome.metrics['sync'].final_error:.2e}"
-        log(f"{exp.key:>24} {controller:<15} {status}  ({outcome.document['timing']['simulate_s']:.1f} s)")
-    report = out / "report.md"
-    report.write_text("\n".join(_report_lines(experiments, outcomes, plans)) + "\n")
-    return report
+    with output_folder(out) as folder:  # the report and its runs replace a previous one whole, or not at all
+        for exp, controller, scenario in plans:
+            outcome = run_scenario(scenario, folder / exp.key / controller, progress=progress, engine=engine)
+            if outcome.interrupted:  # a report of cut-short runs would not be the paper's experiments
+                raise KeyboardInterrupt(f"interrupted in {exp.key} ({controller})")
+            outcomes[exp.key, controller] = outcome
+            status = "diverged" if outcome.diverged else f"E(t_f) = {outcome.metrics['sync'].final_error:.2e}"
+            log(f"{exp.key:>24} {controller:<15} {status}  ({outcome.document['timing']['simulate_s']:.1f} s)")
+        (folder / "report.md").write_text("\n".join(_report_lines(experiments, outcomes, plans)) + "\n")
+    return out / "report.md"
 
 
 def _report_lines(experiments, outcomes, plans) -> list[str]:

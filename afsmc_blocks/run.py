@@ -1,13 +1,31 @@
 """Run one scenario: build, simulate, measure, and write the run folder.
 
 The run folder holds ``trajectories.csv`` (``t`` and one column per signal,
-``agent<i>.<signal>[k]``), ``metrics.json`` (the contract below), and the plots
-``consensus.png`` and ``sync_error.png``.
+``agent<i>.<signal>[k]``), ``metrics.json`` (the contract below), ``scenario.toml`` (the scenario
+after the overrides: ``afsmc run FOLDER/scenario.toml`` makes the same run again), and the plots
+``consensus.png`` and ``sync_error.png``. The folder is written as one transaction
+(:mod:`afsmc_blocks.output_folder`): a previous run in it is replaced whole, or not at all.
+
+What a folder holds, by ``status``:
+
+* ``"complete"``: everything above.
+* ``"diverged"``: the trajectories up to the last finite sample before the blow-up, the plots with the
+  divergence time marked, and ``diverged_at``, ``agent`` and ``cause``; no metrics (``agents`` is
+  empty, ``sync`` null).
+* ``"interrupted"`` (Ctrl-C or SIGTERM, written only when asked: ``keep_partial``, ``afsmc run
+  --keep-partial``): the samples up to ``t_end`` and their metrics, which are those of a shorter run.
+
+The plots need two samples at least; a run stopped before its second sample has none.
 
 ``metrics.json``::
 
-    {"scenario": str, "controller": str, "engine": str, "backend": "numpy" | "c" | null,
+    {"status": "complete" | "interrupted" | "diverged", "t_end": s | null,
+     "diverged_at": s, "agent": int | null, "cause": str,        (only when diverged)
+     "scenario": str, "controller": str, "engine": str, "backend": "numpy" | "c" | null,
      "method": "rk4" | "bs23" | "dopri5", "diverged": bool, "error": str | null,
+     "provenance": {"version": str, "command": [str], "engine": str, "backend": str | null, "method": str,
+                    "dt_requested": s, "step_used": s | null, "delays": {"<j>-><i>": s, ...}, "horizon": s,
+                    "output_step": s, "overrides": [str], "source": str, "created": ISO 8601 time},
      "record": {"signals": [str] | "all", "agents": [int] | "all", "links": bool, "states": bool,
                 "summary": bool},
      "agents": {"<i>": {"role": "leader" | "follower",
@@ -23,6 +41,12 @@ The run folder holds ``trajectories.csv`` (``t`` and one column per signal,
                   "target": e | null, "reached": bool | null, "warning": str | null,
                   "chosen": {"target": e, "chosen": {...}, "trials": [...], ...} | null}}
 
+``t_end`` is the time of the last sample. ``provenance`` says how the run was made: the package
+version, the command line, the engine, backend and method that ran, the step asked for
+(``simulation.dt``) and the step the integrator used (a fixed step divides every delay; for an
+adaptive method, the mean accepted step), every link's delay, the horizon, the output step, the
+overrides (``--set`` and the options that stand for keys), the scenario file, and when the run was made.
+
 A channel that starts at its reference has every metric ``null``; so does a level never reached.
 ``agents`` has the agents whose ``x1`` was kept (``simulation.record``); ``sync`` comes from ``x1`` of
 every agent or from the summary, and is ``null`` when the run kept neither.
@@ -35,11 +59,17 @@ samples, agents and channels per quantity (of what the run kept), and one estima
 
 from __future__ import annotations
 
+import datetime
 import json
+import sys
 import time
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import tomli_w
+
+from . import __version__
 from .accuracy import (
     AccuracyChoice,
     AccuracyEstimate,
@@ -56,15 +86,23 @@ from .engines.memory import build_bytes, check_memory
 from .engines.record import Record
 from .errors import SimulationDivergedError
 from .network import Network
+from .output_folder import output_folder
 from .report import format_metrics_table, plot_network, run_metrics
 from .scenario import Scenario
 
-__all__ = ["RunOutcome", "run_scenario", "metrics_document", "CHANNEL_KEYS"]
+__all__ = ["RunOutcome", "run_scenario", "metrics_document", "provenance", "CHANNEL_KEYS", "STATUSES"]
+
+#: What ``metrics.json``'s ``status`` can say.
+STATUSES = ("complete", "interrupted", "diverged")
 
 #: Keys of every channel entry in ``metrics.json``.
 CHANNEL_KEYS = ("rise_time", "t10", "t90", "overshoot_pct", "undershoot_pct", "peak", "settling_time", "iae")
 
 _CHANNEL_NAMES = {"quadrotor": ("x", "y")}
+
+#: The first lines of a run folder's ``scenario.toml``.
+_SCENARIO_HEADER = ("# The scenario of this run, after its overrides (metrics.json: provenance).\n"
+                    "# `afsmc run <this file>` makes the same run again.")
 
 
 @dataclass
@@ -76,7 +114,8 @@ class RunOutcome:
     scenario : Scenario
     network : Network
     result : SimulationResult or None
-        None when the simulation diverged.
+        None when the simulation diverged (:attr:`partial` has the samples up to the blow-up);
+        ``result.interrupted`` when Ctrl-C or SIGTERM stopped it.
     metrics : dict or None
         From :func:`~afsmc_blocks.report.network_metrics`.
     document : dict
@@ -88,6 +127,8 @@ class RunOutcome:
         The run's estimated global error (:func:`~afsmc_blocks.accuracy.estimate_accuracy`).
     choice : AccuracyChoice or None
         The settings chosen for ``simulation.accuracy`` (None without a target).
+    interrupted : bool
+        True when Ctrl-C or SIGTERM stopped the simulation or its accuracy estimate.
     """
 
     scenario: Scenario
@@ -99,16 +140,33 @@ class RunOutcome:
     files: list = field(default_factory=list)
     accuracy: AccuracyEstimate | None = None
     choice: AccuracyChoice | None = None
+    interrupted: bool = False
 
     @property
     def diverged(self) -> bool:
         """True when the simulation blew up."""
         return self.error is not None
 
+    @property
+    def status(self) -> str:
+        """``complete``, ``interrupted`` or ``diverged`` (:data:`STATUSES`)."""
+        return "diverged" if self.diverged else "interrupted" if self.interrupted else "complete"
+
+    @property
+    def partial(self) -> SimulationResult | None:
+        """The samples of a diverged run up to the last finite one (None: not diverged, or none kept)."""
+        return None if self.error is None else getattr(self.error, "partial", None)
+
+    @property
+    def t_end(self) -> float | None:
+        """The time of the last sample (None when there is none)."""
+        trajectory = self.result if self.result is not None else self.partial
+        return None if trajectory is None or not len(trajectory.t) else float(trajectory.t[-1])
+
     def table(self) -> str:
-        """The per-agent metric table (or the divergence message)."""
+        """The per-agent metric table (or why there is none)."""
         if self.metrics is None:
-            return f"diverged: {self.error}"
+            return f"diverged: {self.error}" if self.diverged else "no metrics: the run was interrupted at its start"
         errors = None if self.accuracy is None else self.accuracy.metric_errors
         table = format_metrics_table(self.metrics, channel_names=channel_names(self.scenario), errors=errors)
         return table if errors is None else f"{table}\n{DIGITS_NOTE}"
@@ -160,9 +218,13 @@ def metrics_document(scenario: Scenario, network: Network, metrics: dict | None,
     record : Record, optional
         What the run kept (None: everything).
     """
-    doc = {"scenario": scenario.name, "controller": scenario.settings.variant, "engine": engine, "backend": backend,
-           "method": scenario.method, "diverged": error is not None, "error": None if error is None else str(error),
-           "record": _record_entry(record), "agents": {}, "sync": None, "timing": timing}
+    doc = {"status": "diverged" if error is not None else "complete", "t_end": None}
+    if error is not None:
+        doc.update(diverged_at=error.time, agent=error.agent, cause=error.cause)
+    doc.update({"scenario": scenario.name, "controller": scenario.settings.variant, "engine": engine,
+                "backend": backend, "method": scenario.method, "diverged": error is not None,
+                "error": None if error is None else str(error), "record": _record_entry(record), "agents": {},
+                "sync": None, "timing": timing})
     if metrics is not None:
         for i, channels in metrics["agents"].items():
             role = "leader" if network.graph.is_leader(i) else "follower"
@@ -176,8 +238,33 @@ def metrics_document(scenario: Scenario, network: Network, metrics: dict | None,
     return doc
 
 
+def provenance(scenario: Scenario, network: Network, *, engine: str, backend: str | None, method: str,
+               step_used: float | None, command: Sequence[str] | None = None) -> dict:
+    """How a run was made: the ``provenance`` entry of ``metrics.json`` (see the module docstring).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario after its overrides.
+    network : Network
+        The network it built (its links' delays).
+    engine, backend, method : str
+        What ran (``backend`` None outside the flat engine).
+    step_used : float or None
+        The integrator's step (``result.step``; None when no sample was made).
+    command : sequence of str, optional
+        The command line (default ``sys.argv``).
+    """
+    return {"version": __version__, "command": list(sys.argv if command is None else command), "engine": engine,
+            "backend": backend, "method": method, "dt_requested": scenario.dt, "step_used": step_used,
+            "delays": {f"{j}->{i}": link.delay for (j, i), link in sorted(network.links.items())},
+            "horizon": scenario.horizon, "output_step": scenario.output_step, "overrides": list(scenario.overrides),
+            "source": scenario.source, "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}
+
+
 def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, engine: str | None = None,
-                 backend: str = "auto", record: Record | None = None, threads: int | None = None) -> RunOutcome:
+                 backend: str = "auto", record: Record | None = None, threads: int | None = None,
+                 keep_partial: bool = False, command: Sequence[str] | None = None) -> RunOutcome:
     """Build and simulate a scenario; write its run folder when ``out_dir`` is given.
 
     Parameters
@@ -185,7 +272,9 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
     scenario : Scenario
         A validated scenario (:func:`~afsmc_blocks.scenario.load_scenario`).
     out_dir : path-like, optional
-        Folder for ``trajectories.csv``, ``metrics.json`` and the plots (created).
+        Folder for ``trajectories.csv``, ``metrics.json``, ``scenario.toml`` and the plots, written
+        as one transaction (:func:`~afsmc_blocks.output_folder.output_folder`): a previous folder
+        there is replaced whole.
     progress : bool
         Show a progress bar while simulating.
     engine : str, optional
@@ -197,12 +286,23 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
         What the run keeps (default: the scenario's ``simulation.record``).
     threads : int, optional
         Threads of the compiled kernel (default: the scenario's ``simulation.threads``, else the cores).
+    keep_partial : bool
+        Write the folder of a run that Ctrl-C (or SIGTERM) stopped, labelled ``"status": "interrupted"``;
+        by default such a run writes nothing and leaves ``out_dir`` as it was.
+    command : sequence of str, optional
+        The command line recorded in ``metrics.json`` (default ``sys.argv``).
 
     Returns
     -------
     RunOutcome
-        A diverged run is returned (``outcome.diverged``), not raised; its folder then holds
-        only ``metrics.json`` with ``"diverged": true`` and the message.
+        A diverged run is returned (``outcome.diverged``), not raised; its folder then holds the
+        trajectories up to the blow-up, the plots with its time marked and ``metrics.json`` with
+        ``"status": "diverged"``. An interrupted run is returned with ``outcome.interrupted``.
+
+    Raises
+    ------
+    KeyboardInterrupt
+        When Ctrl-C comes before the simulation has made a sample (nothing is written).
     """
     engine = engine or scenario.resolved_engine()
     record = record if record is not None else scenario.record
@@ -225,24 +325,49 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
         result = simulate(network, scenario.horizon, engine=engine, backend=backend, output_step=scenario.output_step,
                           progress=progress, record=record, threads=threads or scenario.threads,
                           **integration.options())
-        metrics = run_metrics(network, result)
+        if not (result.interrupted and len(result.t) < 2):  # Ctrl-C at the start: no metrics of one sample
+            metrics = run_metrics(network, result)
     except SimulationDivergedError as exc:
         error = exc
     t2 = time.perf_counter()
-    estimate = estimate_accuracy(network, result, integration, engine=engine, metrics=metrics,
-                                 companion=None if choice is None else choice.companion, record=record)
+    interrupted = result is not None and result.interrupted
+    try:
+        estimate = estimate_accuracy(network, result, integration, engine=engine, metrics=metrics,
+                                     companion=None if choice is None else choice.companion, record=record)
+    except KeyboardInterrupt:  # during the companion run: the run is whole, its estimate is not
+        interrupted = True
+        estimate = estimate_accuracy(network, None, integration, engine=engine)
+        estimate = replace(estimate, note="the run was interrupted during its accuracy estimate: no estimate")
     timing = {"build_s": t1 - t0, "simulate_s": t2 - t_sim,
               "accuracy_s": (t_sim - t1) + (time.perf_counter() - t2)}
     doc = metrics_document(scenario, network, metrics, timing, error, engine, resolved, record)
     doc["accuracy"] = accuracy_document(estimate, choice)
-    outcome = RunOutcome(scenario, network, result, metrics, doc, error, accuracy=estimate, choice=choice)
-    if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        outcome.files.append(out / "metrics.json")
-        (out / "metrics.json").write_text(json.dumps(doc, indent=2))
-        if result is not None:
-            outcome.files.append(result.to_csv(out / "trajectories.csv"))
-            outcome.files += plot_network(network, result, out, title=f"{scenario.name} ({scenario.settings.variant})",
-                                          channel_names=channel_names(scenario))
+    outcome = RunOutcome(scenario, network, result, metrics, doc, error, accuracy=estimate, choice=choice,
+                         interrupted=interrupted)
+    trajectory = result if result is not None else outcome.partial
+    doc["status"], doc["t_end"] = outcome.status, outcome.t_end
+    doc["provenance"] = provenance(scenario, network, engine=engine, backend=resolved,
+                                   method=integration.method if trajectory is None else trajectory.method,
+                                   step_used=None if trajectory is None else trajectory.step, command=command)
+    if out_dir is not None and (keep_partial or not interrupted):
+        outcome.files = _write_folder(Path(out_dir), outcome, trajectory)
     return outcome
+
+
+def _write_folder(out: Path, outcome: RunOutcome, trajectory: SimulationResult | None) -> list[Path]:
+    """``metrics.json``, ``scenario.toml``, the trajectories and the plots, as one transaction."""
+    scenario = outcome.scenario
+    with output_folder(out) as folder:
+        (folder / "metrics.json").write_text(json.dumps(outcome.document, indent=2))
+        names = ["metrics.json"]
+        if scenario.data is not None:
+            (folder / "scenario.toml").write_text(f"{_SCENARIO_HEADER}\n{tomli_w.dumps(scenario.data)}")
+            names.append("scenario.toml")
+        if trajectory is not None:
+            names.append(trajectory.to_csv(folder / "trajectories.csv").name)
+        if trajectory is not None and len(trajectory.t) > 1:  # a curve needs two samples
+            marker = outcome.error.time if outcome.diverged else None
+            names += [path.name for path in plot_network(
+                outcome.network, trajectory, folder, title=f"{scenario.name} ({scenario.settings.variant})",
+                channel_names=channel_names(scenario), marker_time=marker)]
+    return [out / name for name in names]

@@ -147,6 +147,10 @@ class Scenario:
     generated : bool
         True when the agents come from ``[generate]``.
     description : str
+    data : dict or None
+        The scenario as TOML values after the overrides (what a run folder's ``scenario.toml`` holds).
+    overrides : tuple of str
+        The ``key=value`` overrides applied to the file (:func:`load_scenario`).
     """
 
     name: str
@@ -173,6 +177,8 @@ class Scenario:
     max_steps: int | None = None
     record: Record | None = None
     threads: int | None = None
+    data: dict | None = None
+    overrides: tuple = ()
 
     @property
     def n_agents(self) -> int:
@@ -512,7 +518,7 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
                     model_parameters=shared_model, agents=agents, graph=graph, delay=delay, settings=settings,
                     reference=reference, horizon=horizon, dt=dt, output_step=output_step, engine=engine,
                     generated=generated, description=raw["description"], method=method, record=record,
-                    threads=threads, **tolerances, **target)
+                    threads=threads, data=copy.deepcopy(dict(data)), **tolerances, **target)
 
 
 def _accuracy(source: str, sim: Mapping, method: str, engine: str) -> dict:
@@ -914,7 +920,8 @@ def load_scenario(path, overrides: Sequence[str] = ()) -> Scenario:
     source = str(path)
     data = read_toml(path, lambda why: ScenarioError(f"{source}: cannot read the scenario file ({why})"),
                      lambda why: ScenarioError(f"{source}: not valid TOML: {why}"))
-    return parse_scenario(apply_overrides(data, overrides, source), source)
+    scenario = parse_scenario(apply_overrides(data, overrides, source), source)
+    return dataclasses.replace(scenario, overrides=tuple(overrides))
 
 
 def read_toml(path: Path, unreadable: Callable[[str], Exception], invalid: Callable[[str], Exception]) -> dict:

@@ -77,8 +77,10 @@ def test_divergence_exits_3_and_records_it(tmp_path, capsys):
     assert code == EXIT_DIVERGED
     assert "diverged at t = " in capsys.readouterr().err
     doc = json.loads((out / "metrics.json").read_text())
-    assert doc["diverged"] is True and "diverged" in doc["error"]
-    assert not (out / "trajectories.csv").exists()
+    assert doc["diverged"] is True and "diverged" in doc["error"] and doc["status"] == "diverged"
+    # the trajectories up to the blow-up (tests/test_run_folder.py checks them against the engines)
+    data = np.loadtxt(out / "trajectories.csv", delimiter=",", skiprows=1)
+    assert 0 < data[-1, 0] <= doc["diverged_at"] and np.isfinite(data).all()
 
 
 @pytest.mark.slow

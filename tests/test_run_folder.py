@@ -1,19 +1,35 @@
 """The output folder's life: one whole, labelled run or nothing; paths checked first; Ctrl-C, SIGTERM, divergence,
 provenance."""
 
+import csv
 import json
 import os
+import re
+import signal
 import stat
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import afsmc_blocks
 from afsmc_blocks import paper, simulate
+from afsmc_blocks.cli import EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, main
 from afsmc_blocks.controllers import ControllerSettings
 from afsmc_blocks.engines.record import Record
 from afsmc_blocks.errors import SimulationDivergedError
 from afsmc_blocks.output_folder import OutputPathError, check_file, check_folder, output_file, output_folder
+from afsmc_blocks.run import STATUSES, run_scenario
+from afsmc_blocks.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+DIAGRAMS = ROOT / "diagrams"
+SHORT = ["--set", "simulation.horizon=0.5", "--set", "simulation.output_step=0.01"]
+#: The RIP with the printed sign of the paper's adaptive law diverges at t = 0.0895 s (docs/theory.md §12).
+PRINTED_SIGN = ["--set", 'controller.adaptive_sign="paper"', "--set", "simulation.horizon=1"]
 
 
 def _tree(folder: Path) -> dict:
@@ -135,6 +151,59 @@ def test_an_unwritable_parent_is_refused_by_permissions(tmp_path, monkeypatch):
     assert check_folder(tmp_path / "free" / "run") == tmp_path / "free" / "run"
 
 
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a 0555 folder anyway")
+def test_a_read_only_folder_is_refused(tmp_path):
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        assert main(["run", "quadrotor_paper", "--out", str(locked / "run")]) == EXIT_BAD_INPUT
+    finally:
+        locked.chmod(0o755)
+    assert list(locked.iterdir()) == []
+
+
+def _forbid(monkeypatch, module: str, name: str):
+    import importlib
+
+    def never(*args, **kwargs):
+        raise AssertionError(f"{name} ran although the output path cannot be written")
+
+    monkeypatch.setattr(importlib.import_module(module), name, never)
+
+
+_FOLDER_COMMANDS = {"run": (["run", "quadrotor_paper"], ("afsmc_blocks.run", "run_scenario")),
+                    "analyze": (["analyze", "quadrotor_paper"], ("afsmc_blocks.analyze", "analyze_scenario")),
+                    "reproduce": (["reproduce"], ("afsmc_blocks.reproduce", "reproduce"))}
+_FMU = (["export-fmu", "quadrotor_paper", "--agent", "2"], ("afsmc_blocks.fmi", "export_fmu"))
+#: command, where --out points, the message after "--out PATH: "
+BAD_PATHS = [
+    *[(name, "a_file", "is a file, not a folder; give a folder (or move the file away)") for name in _FOLDER_COMMANDS],
+    *[(name, "a_file/out", "{tmp}/a_file is a file, so no folder can be made under it; give a path in a folder")
+      for name in _FOLDER_COMMANDS],
+    ("export-fmu", "a_file/agent.fmu", "{tmp}/a_file is a file, so no file can be made under it; give a path in a "
+                                       "folder"),
+    ("export-fmu", "a_folder.fmu", "is a folder, not a file; give a file name, e.g. --out {tmp}/a_folder.fmu/out.fmu"),
+    ("export-fmu", "agent", "the file must end in .fmu (e.g. --out agent.fmu)"),
+    ("export-fmu", "agent.FMU", "the file must end in .fmu (e.g. --out agent.fmu)"),
+]
+
+
+@pytest.mark.parametrize("command,where,message", BAD_PATHS)
+def test_a_bad_output_path_exits_2_in_one_line_before_any_work(tmp_path, capsys, monkeypatch, command, where,
+                                                                message):
+    (tmp_path / "a_file").write_text("not a folder")
+    (tmp_path / "a_folder.fmu").mkdir()
+    argv, work = _FOLDER_COMMANDS.get(command, _FMU)
+    _forbid(monkeypatch, *work)
+    before = _tree(tmp_path)
+    out = tmp_path / where
+    assert main([*argv, "--out", str(out)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err == f"afsmc: error: --out {out}: {message.format(tmp=tmp_path)}\n"
+    assert _tree(tmp_path) == before and sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder.fmu"]
+
+
 # ---------------------------------------------------------------- divergence
 
 
@@ -167,3 +236,226 @@ def test_a_divergence_keeps_what_the_run_keeps():
     partial = info.value.partial
     assert partial.output_labels == ["agent1_x1[0]", "agent3_x1[0]"]
     np.testing.assert_array_equal(partial.outputs[:, 1], full["agent3.x1[0]"])
+
+
+def test_a_diverged_rerun_replaces_a_good_run_whole_and_shows_the_blow_up(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "run"
+    before = _old_run(out)
+    marks = []
+    import matplotlib.axes
+
+    real = matplotlib.axes.Axes.axvline
+    monkeypatch.setattr(matplotlib.axes.Axes, "axvline", lambda ax, x=0, *a, **k: (marks.append(x), real(ax, x, *a,
+                                                                                                            **k))[1])
+    assert main(["run", "rip_paper", "--out", str(out), *PRINTED_SIGN]) == EXIT_DIVERGED
+    printed = capsys.readouterr()
+    assert "DIVERGED at t = 0.0883194 s of 1 s" in printed.out and "wrote the trajectories up to it" in printed.out
+    assert set(_tree(out)) == {"metrics.json", "scenario.toml", "trajectories.csv", "consensus.png", "sync_error.png"}
+    assert _tree(out)["trajectories.csv"] != before["trajectories.csv"]
+    doc = json.loads((out / "metrics.json").read_text())
+    scenario = load_scenario("rip_paper", PRINTED_SIGN[1::2])
+    with pytest.raises(SimulationDivergedError) as info:
+        simulate(scenario.build(), 1.0, engine="flat", method=scenario.method, output_step=scenario.output_step,
+                 dt=scenario.dt, rtol=scenario.rtol, atol=scenario.atol, max_step=scenario.max_step)
+    error = info.value
+    assert (doc["status"], doc["diverged_at"], doc["agent"], doc["cause"]) == ("diverged", error.time, error.agent,
+                                                                                error.cause)
+    data = np.loadtxt(out / "trajectories.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(data[:, 0], error.partial.t)
+    assert doc["t_end"] == error.partial.t[-1]
+    assert marks == [error.time] * (len(scenario.reference) + 1)  # every consensus panel and E(t)
+
+
+# ---------------------------------------------------------------- provenance
+
+
+def test_metrics_record_how_the_run_was_made(tmp_path):
+    out = tmp_path / "run"
+    argv = ["run", "quadrotor_paper", "--out", str(out), *SHORT, "--set", "delay=0.0015", "--controller",
+            "conventional"]
+    assert main(argv) == EXIT_OK
+    doc = json.loads((out / "metrics.json").read_text())
+    data = np.loadtxt(out / "trajectories.csv", delimiter=",", skiprows=1)
+    assert doc["status"] == "complete" and doc["t_end"] == data[-1, 0] >= 0.5
+    prov = doc["provenance"]
+    assert prov["version"] == afsmc_blocks.__version__ and prov["command"] == ["afsmc", *argv]
+    assert (prov["engine"], prov["method"], prov["backend"]) == (doc["engine"], "rk4", doc["backend"])
+    assert prov["dt_requested"] == 0.001 and prov["horizon"] == 0.5 and prov["output_step"] == 0.01
+    assert prov["delays"] == {"1->2": 0.0015, "2->3": 0.0015}
+    # the step used divides the delay and is at most dt: 0.0015 / 2 = 0.00075, not the 0.001 asked for
+    assert prov["step_used"] == pytest.approx(0.00075, rel=1e-12)
+    assert prov["overrides"] == [*SHORT[1::2], "delay=0.0015", 'controller.variant="conventional"']
+    assert prov["source"].endswith("quadrotor_paper.toml") and prov["created"].endswith("+00:00")
+    assert set(STATUSES) == {"complete", "interrupted", "diverged"}
+
+
+def test_the_written_scenario_reproduces_the_run(tmp_path):
+    first, second = tmp_path / "first", tmp_path / "second"
+    assert main(["run", "quadrotor_paper", "--out", str(first), *SHORT, "--set", "delay=0.2", "--set",
+                 "agents[2].initial.x=-0.7", "--controller", "conventional"]) == EXIT_OK
+    assert main(["run", str(first / "scenario.toml"), "--out", str(second)]) == EXIT_OK
+    assert (first / "trajectories.csv").read_bytes() == (second / "trajectories.csv").read_bytes()
+    one, two = (json.loads((f / "metrics.json").read_text()) for f in (first, second))
+    for doc in (one, two):
+        del doc["timing"]
+        for key in ("command", "overrides", "source", "created"):
+            del doc["provenance"][key]
+    assert one == two
+    with open(first / "trajectories.csv") as handle:
+        header = next(csv.reader(handle))
+    x = np.loadtxt(first / "trajectories.csv", delimiter=",", skiprows=1)[0, header.index("agent2.x1[0]")]
+    assert x == -0.7  # the override is in the written scenario
+
+
+# ---------------------------------------------------------------- interrupts
+
+
+def test_an_interrupt_in_the_accuracy_estimate_is_an_interrupted_run(tmp_path, monkeypatch):
+    import afsmc_blocks.accuracy as accuracy
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(accuracy, "_run_companion", interrupted)
+    scenario = load_scenario("quadrotor_paper", SHORT[1::2])
+    out = tmp_path / "run"
+    before = _old_run(out)
+    outcome = run_scenario(scenario, out)
+    assert outcome.interrupted and outcome.status == "interrupted" and outcome.files == []
+    assert _tree(out) == before  # not written over the earlier run
+    kept = run_scenario(scenario, out, keep_partial=True)
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["status"] == "interrupted" and doc["t_end"] == 0.5 and "interrupted" in doc["accuracy"]["note"]
+    assert kept.files and "earlier_only.txt" not in _tree(out)
+
+
+def _env():
+    return {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
+            "MPLBACKEND": "Agg"}
+
+
+def _interrupt(tmp_path: Path, signum: int, *extra) -> tuple[subprocess.CompletedProcess, Path]:
+    """Start a long ``afsmc run`` on the numpy backend, send ``signum`` once its progress bar moves."""
+    out = tmp_path / "run"
+    err_path = tmp_path / "stderr.txt"
+    argv = [sys.executable, "-m", "afsmc_blocks.cli", "run", "quadrotor_paper", "--out", str(out), "--backend",
+            "numpy", "--set", "simulation.horizon=200", *extra]
+    with open(err_path, "w") as err:
+        proc = subprocess.Popen(argv, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=err, text=True)
+        deadline = time.monotonic() + 120
+        while proc.poll() is None and time.monotonic() < deadline and not re.search(r"\| [1-9]\d*/200000",
+                                                                                   err_path.read_text()):
+            time.sleep(0.1)
+        assert proc.poll() is None, err_path.read_text()
+        proc.send_signal(signum)
+        stdout, _ = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(argv, proc.returncode, stdout, err_path.read_text()), out
+
+
+@pytest.mark.parametrize("signum,code", [
+    (signal.SIGINT, EXIT_INTERRUPTED),
+    pytest.param(signal.SIGTERM, EXIT_TERMINATED, marks=pytest.mark.slow),
+])
+def test_an_interrupted_run_writes_nothing_and_leaves_the_previous_run(tmp_path, signum, code):
+    before = _old_run(tmp_path / "run")
+    proc, out = _interrupt(tmp_path, signum)
+    assert proc.returncode == code, proc.stderr
+    assert "INTERRUPTED at t = " in proc.stdout and "of 200 s" in proc.stdout
+    assert "nothing written" in proc.stdout and "wrote" not in proc.stdout
+    name = {signal.SIGINT: "Ctrl-C (SIGINT)", signal.SIGTERM: "SIGTERM"}[signum]
+    assert proc.stderr.rstrip().endswith(f"afsmc: interrupted by {name}") and "Traceback" not in proc.stderr
+    assert _tree(out) == before and sorted(p.name for p in tmp_path.iterdir()) == ["run", "stderr.txt"]
+
+
+@pytest.mark.parametrize("signum,code", [
+    pytest.param(signal.SIGINT, EXIT_INTERRUPTED, marks=pytest.mark.slow),
+    (signal.SIGTERM, EXIT_TERMINATED),
+])
+def test_keep_partial_writes_an_interrupted_run_labelled_as_such(tmp_path, signum, code):
+    _old_run(tmp_path / "run")
+    proc, out = _interrupt(tmp_path, signum, "--keep-partial")
+    assert proc.returncode == code, proc.stderr
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["status"] == "interrupted" and doc["scenario"] == "quadrotor_paper"
+    assert f"INTERRUPTED at t = {doc['t_end']:.6g} s of 200 s" in proc.stdout and "wrote the partial run" in proc.stdout
+    data = np.loadtxt(out / "trajectories.csv", delimiter=",", skiprows=1)
+    assert 0 < data[-1, 0] == doc["t_end"] < 200 and "earlier_only.txt" not in _tree(out)
+    assert doc["accuracy"]["note"] == "the run was interrupted: no estimate"
+
+
+@pytest.mark.parametrize("samples", [1, 2])
+def test_keep_partial_of_a_run_stopped_at_its_start(tmp_path, monkeypatch, samples):
+    """Ctrl-C after one or two samples: a labelled partial run all the same (metrics need two samples)."""
+    import dataclasses
+
+    import afsmc_blocks.run as run
+
+    real = run.simulate
+
+    def cut_short(*args, **kwargs):
+        result = real(*args, **kwargs)
+        return dataclasses.replace(result, t=result.t[:samples], outputs=result.outputs[:samples],
+                                   states=result.states[:samples], interrupted=True, _index={})
+
+    monkeypatch.setattr(run, "simulate", cut_short)
+    outcome = run_scenario(load_scenario("quadrotor_paper", SHORT[1::2]), tmp_path / "run", keep_partial=True)
+    doc = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert outcome.interrupted and doc["status"] == "interrupted" and doc["t_end"] == 0.01 * (samples - 1)
+    assert (doc["sync"] is None) == (samples == 1)
+    data = np.loadtxt(tmp_path / "run" / "trajectories.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert data.shape[0] == samples
+
+
+def test_inside_interrupts_propagate_ctrl_c_stops_the_run():
+    """``drive`` returns the samples of an interrupted run, except inside ``interrupts_propagate`` (analyze,
+    reproduce), where the interrupt goes on."""
+    from afsmc_blocks.engines.driver import drive, interrupts_propagate
+
+    def advance(n0, n1, position):
+        position.step = n0
+        if n0 >= 3:
+            raise KeyboardInterrupt
+
+    with pytest.warns(UserWarning, match="interrupted at t = 0.3 s"):
+        assert drive(advance, lambda: None, 10, 0.1, progress=False, chunk=lambda n0: 1) == (3, True)
+    with interrupts_propagate(), pytest.raises(KeyboardInterrupt):
+        drive(advance, lambda: None, 10, 0.1, progress=False, chunk=lambda n0: 1)
+    with pytest.warns(UserWarning, match="interrupted"):  # restored after the block
+        assert drive(advance, lambda: None, 10, 0.1, progress=False, chunk=lambda n0: 1) == (3, True)
+
+
+def test_an_interrupted_reproduce_writes_no_report(tmp_path, monkeypatch):
+    import afsmc_blocks.reproduce as reproduce
+
+    def interrupted(scenario, out_dir, **kwargs):
+        return type("Outcome", (), {"interrupted": True})()
+
+    monkeypatch.setattr(reproduce, "run_scenario", interrupted)
+    before = _old_run(tmp_path / "report")
+    with pytest.raises(KeyboardInterrupt, match="interrupted in quadrotor"):
+        reproduce.reproduce(tmp_path / "report", horizon=0.1, log=lambda line: None)
+    assert _tree(tmp_path / "report") == before and [p.name for p in tmp_path.iterdir()] == ["report"]
+
+
+@pytest.mark.slow
+def test_analyze_replaces_its_folder_whole(tmp_path):
+    out = tmp_path / "analysis"
+    _old_run(out)
+    assert main(["analyze", "quadrotor_paper", "--confirm-horizon", "0", "--grid", "5", "--t-max", "1", "--orders",
+                 "2", "--out", str(out)]) == EXIT_OK
+    assert set(_tree(out)) == {"analysis.json", "delay_sweep.png", "eigenvalues.png", "link_loop_bode.png",
+                               "spectrum.png"}
+    assert [p.name for p in tmp_path.iterdir()] == ["analysis"]
+
+
+@pytest.mark.slow
+def test_export_fmu_replaces_the_file_with_the_umask_mode(tmp_path):
+    target = tmp_path / "agent2.fmu"
+    target.write_bytes(b"an older file")
+    previous = os.umask(0o027)
+    try:
+        assert main(["export-fmu", "quadrotor_paper", "--agent", "2", "--out", str(target)]) == EXIT_OK
+    finally:
+        os.umask(previous)
+    assert target.read_bytes()[:2] == b"PK" and stat.S_IMODE(target.stat().st_mode) == 0o640
+    assert [p.name for p in tmp_path.iterdir()] == ["agent2.fmu"]
