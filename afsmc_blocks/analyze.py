@@ -153,7 +153,7 @@ def analyze_scenario(scenario: Scenario, out_dir=None, *, order: int = 4, delays
                                         "unstable_roots": exact.unstable.tolist(), "converged": exact.converged,
                                         "consistent": exact.consistent, "notes": exact.notes}
     if out_dir is not None:
-        with output_folder(out_dir) as out:  # a previous analysis there is replaced whole, or not at all
+        with output_folder(out_dir, marker="analysis.json") as out:  # an earlier analysis replaced whole, or kept
             (out / "analysis.json").write_text(json.dumps(doc, indent=2))
             _plots(out, network, pade, lin, frozen, sweep, orders)
             _spectrum_plot(out, spectrum, frozen)

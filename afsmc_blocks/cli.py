@@ -73,11 +73,11 @@ def _stop_on_signals() -> Iterator[_Signals]:
             signal.signal(sig, old)
 
 
-def _out_folder(args, default: Path) -> Path:
+def _out_folder(args, default: Path, marker: str) -> Path:
     """``--out`` (or the default), checked before any work (:func:`~afsmc_blocks.output_folder.check_folder`)."""
     from .output_folder import check_folder
 
-    return check_folder(Path(args.out) if args.out else default)
+    return check_folder(Path(args.out) if args.out else default, "--out", marker)
 
 
 def _overrides(args) -> list[str]:
@@ -100,7 +100,7 @@ def _run(args) -> int:
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, _overrides(args))
-    out = _out_folder(args, Path("runs") / scenario.name)
+    out = _out_folder(args, Path("runs") / scenario.name, "metrics.json")
     print(f"{scenario.name}: {scenario.description or scenario.plant} — {scenario.n_agents} agents, "
           f"controller {scenario.settings.variant}, engine {scenario.resolved_engine()}, horizon {scenario.horizon} s")
     outcome = run_scenario(scenario, out, progress=True, backend=args.backend, keep_partial=args.keep_partial,
@@ -137,8 +137,8 @@ def _run(args) -> int:
 def _reproduce(args) -> int:
     from .reproduce import reproduce
 
-    report = reproduce(_out_folder(args, Path("runs/reproduce")), diagrams=args.diagrams, horizon=args.horizon,
-                       engine=args.engine, progress=sys.stderr.isatty())
+    report = reproduce(_out_folder(args, Path("runs/reproduce"), "report.md"), diagrams=args.diagrams,
+                       horizon=args.horizon, engine=args.engine, progress=sys.stderr.isatty())
     print(f"wrote {report}")
     return EXIT_OK
 
@@ -148,12 +148,12 @@ def _analyze(args) -> int:
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, _overrides(args))
-    out = _out_folder(args, Path("runs") / scenario.name / "analysis")
+    out = _out_folder(args, Path("runs") / scenario.name / "analysis", "analysis.json")
     chart_axes = _chart_axes(args) if args.chart else None
     if chart_axes is not None:  # an unknown key or a bad value fails now, before the analysis runs
         load_scenario(args.scenario, _overrides(args) + [f"{chart_axes[0]}={float(chart_axes[1][0])!r}",
                                                          f"{chart_axes[2]}={float(chart_axes[3][0])!r}"])
-    with output_folder(out) as folder:  # the analysis and its chart, replacing a previous one whole
+    with output_folder(out, marker="analysis.json") as folder:  # the analysis and its chart, replacing one whole
         _analyze_into(args, scenario, folder, chart_axes)
     print(f"wrote {out}/")
     return EXIT_OK

@@ -11,6 +11,10 @@ export-fmu``) is written the same way (:func:`output_file`: a temporary sibling 
 :func:`check_folder` and :func:`check_file` check an output path before any work is done, so that a
 path that cannot be written is refused at once (:class:`OutputPathError`, naming the option and the
 value) rather than after a long simulation.
+
+Only an earlier output is ever replaced: an existing folder must be empty or hold the file that
+marks the command's output (``metrics.json`` for a run, ``analysis.json``, ``report.md``), so that
+``--out`` given a folder of other files is refused rather than emptied.
 """
 
 from __future__ import annotations
@@ -48,8 +52,8 @@ def _check_writable(path: Path, option: str, wanted: str) -> None:
                               "folder you can write to")
 
 
-def check_folder(path, option: str = "--out") -> Path:
-    """Check that a folder can be written at ``path`` (a new one, or replacing an existing folder).
+def check_folder(path, option: str = "--out", marker: str | None = None) -> Path:
+    """Check that a folder can be written at ``path`` (a new one, or replacing an earlier output).
 
     Parameters
     ----------
@@ -57,6 +61,9 @@ def check_folder(path, option: str = "--out") -> Path:
         The output folder.
     option : str
         How the user gave it (``--out``), for the message.
+    marker : str, optional
+        The file an earlier output holds (``metrics.json``): an existing folder that is neither empty
+        nor holds it is refused.
 
     Returns
     -------
@@ -65,11 +72,15 @@ def check_folder(path, option: str = "--out") -> Path:
     Raises
     ------
     OutputPathError
-        When ``path`` is an existing file, lies under a file, or its parent cannot be written.
+        When ``path`` is an existing file, a folder of something else, lies under a file, or its
+        parent cannot be written.
     """
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputPathError(f"{option} {path}: is a file, not a folder; give a folder (or move the file away)")
+    if marker is not None and path.is_dir() and not (path / marker).is_file() and any(path.iterdir()):
+        raise OutputPathError(f"{option} {path}: is a folder of other files (it holds no {marker}), which the "
+                              "output would replace; give a new folder, or an earlier output's")
     _check_writable(path, option, "folder")
     return path
 
@@ -152,13 +163,16 @@ def _replace_folder(temporary: Path, target: Path) -> None:
 
 
 @contextlib.contextmanager
-def output_folder(path) -> Iterator[Path]:
+def output_folder(path, marker: str | None = None) -> Iterator[Path]:
     """Write a folder as one transaction: yield a temporary sibling, and put it in place on success.
 
     Parameters
     ----------
     path : path-like
         The folder wanted (its parents are created).
+    marker : str, optional
+        The file an earlier output holds: an existing folder that is neither empty nor holds it is
+        refused (:func:`check_folder`).
 
     Yields
     ------
@@ -167,11 +181,12 @@ def output_folder(path) -> Iterator[Path]:
 
     Notes
     -----
+    Raises :class:`OutputPathError` as :func:`check_folder` does, before anything is written.
     On success an existing folder at ``path`` is replaced whole; on any exception (also
     :class:`KeyboardInterrupt`) the temporary folder is removed, and so are the parents it created, and
     ``path`` is left as it was.
     """
-    target = Path(path)
+    target = check_folder(path, "output folder", marker)
     created = _make_parents(target.parent)
     temporary = target.parent / f".{target.name}.partial-{os.getpid()}"
     _remove(temporary)

@@ -267,7 +267,7 @@ def reproduce(out_dir, *, diagrams=None, horizon: float | None = None, engine: s
                 scenario = load_scenario(folder / exp.scenario, overrides)
             plans.append((exp, controller, scenario))
     outcomes: dict[tuple[str, str], RunOutcome] = {}
-    with output_folder(out) as folder:  # the report and its runs replace a previous one whole, or not at all
+    with output_folder(out, marker="report.md") as folder:  # the report and its runs replace an earlier one whole
         for exp, controller, scenario in plans:
             outcome = run_scenario(scenario, folder / exp.key / controller, progress=progress, engine=engine)
             if outcome.interrupted:  # a report of cut-short runs would not be the paper's experiments

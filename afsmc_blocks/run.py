@@ -357,7 +357,7 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
 def _write_folder(out: Path, outcome: RunOutcome, trajectory: SimulationResult | None) -> list[Path]:
     """``metrics.json``, ``scenario.toml``, the trajectories and the plots, as one transaction."""
     scenario = outcome.scenario
-    with output_folder(out) as folder:
+    with output_folder(out, marker="metrics.json") as folder:
         (folder / "metrics.json").write_text(json.dumps(outcome.document, indent=2))
         names = ["metrics.json"]
         if scenario.data is not None:

@@ -37,10 +37,10 @@ def _tree(folder: Path) -> dict:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-def _old_run(folder: Path) -> dict:
-    """A previous, complete-looking run folder; returns its content."""
+def _old_run(folder: Path, marker: str = "metrics.json") -> dict:
+    """A previous, complete-looking output folder (``marker``: the file that makes it one); returns its content."""
     folder.mkdir(parents=True)
-    (folder / "metrics.json").write_text(json.dumps({"status": "complete", "scenario": "earlier"}))
+    (folder / marker).write_text(json.dumps({"status": "complete", "scenario": "earlier"}))
     (folder / "trajectories.csv").write_text("t\n0.0\n")
     (folder / "earlier_only.txt").write_text("from the earlier run")
     return _tree(folder)
@@ -69,6 +69,22 @@ def test_a_failed_or_interrupted_write_leaves_the_previous_folder_and_nothing_el
         raise failure
     assert _tree(target) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_only_an_earlier_output_or_an_empty_folder_is_replaced(tmp_path):
+    (tmp_path / "empty").mkdir()
+    with output_folder(tmp_path / "empty", marker="metrics.json") as folder:
+        (folder / "metrics.json").write_text("{}")
+    _old_run(tmp_path / "earlier")
+    with output_folder(tmp_path / "earlier", marker="metrics.json") as folder:
+        (folder / "metrics.json").write_text("{}")
+    (tmp_path / "home").mkdir()
+    (tmp_path / "home" / "thesis.tex").write_text("years of work")
+    with pytest.raises(OutputPathError, match="home: is a folder of other files \\(it holds no metrics.json\\)"):
+        with output_folder(tmp_path / "home", marker="metrics.json"):
+            raise AssertionError("never reached")
+    assert _tree(tmp_path) == {"empty/metrics.json": b"{}", "earlier/metrics.json": b"{}",
+                               "home/thesis.tex": b"years of work"}
 
 
 def test_a_failed_write_removes_the_parents_it_made(tmp_path):
@@ -175,12 +191,15 @@ def _forbid(monkeypatch, module: str, name: str):
 _FOLDER_COMMANDS = {"run": (["run", "quadrotor_paper"], ("afsmc_blocks.run", "run_scenario")),
                     "analyze": (["analyze", "quadrotor_paper"], ("afsmc_blocks.analyze", "analyze_scenario")),
                     "reproduce": (["reproduce"], ("afsmc_blocks.reproduce", "reproduce"))}
+_MARKERS = {"run": "metrics.json", "analyze": "analysis.json", "reproduce": "report.md"}
 _FMU = (["export-fmu", "quadrotor_paper", "--agent", "2"], ("afsmc_blocks.fmi", "export_fmu"))
 #: command, where --out points, the message after "--out PATH: "
 BAD_PATHS = [
     *[(name, "a_file", "is a file, not a folder; give a folder (or move the file away)") for name in _FOLDER_COMMANDS],
     *[(name, "a_file/out", "{tmp}/a_file is a file, so no folder can be made under it; give a path in a folder")
       for name in _FOLDER_COMMANDS],
+    *[(name, "others", f"is a folder of other files (it holds no {marker}), which the output would replace; give a "
+                       "new folder, or an earlier output's") for name, marker in _MARKERS.items()],
     ("export-fmu", "a_file/agent.fmu", "{tmp}/a_file is a file, so no file can be made under it; give a path in a "
                                        "folder"),
     ("export-fmu", "a_folder.fmu", "is a folder, not a file; give a file name, e.g. --out {tmp}/a_folder.fmu/out.fmu"),
@@ -194,6 +213,8 @@ def test_a_bad_output_path_exits_2_in_one_line_before_any_work(tmp_path, capsys,
                                                                 message):
     (tmp_path / "a_file").write_text("not a folder")
     (tmp_path / "a_folder.fmu").mkdir()
+    (tmp_path / "others").mkdir()
+    (tmp_path / "others" / "notes.txt").write_text("someone's notes")
     argv, work = _FOLDER_COMMANDS.get(command, _FMU)
     _forbid(monkeypatch, *work)
     before = _tree(tmp_path)
@@ -201,7 +222,8 @@ def test_a_bad_output_path_exits_2_in_one_line_before_any_work(tmp_path, capsys,
     assert main([*argv, "--out", str(out)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err == f"afsmc: error: --out {out}: {message.format(tmp=tmp_path)}\n"
-    assert _tree(tmp_path) == before and sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder.fmu"]
+    assert _tree(tmp_path) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file", "a_folder.fmu", "others"]
 
 
 # ---------------------------------------------------------------- divergence
@@ -431,7 +453,7 @@ def test_an_interrupted_reproduce_writes_no_report(tmp_path, monkeypatch):
         return type("Outcome", (), {"interrupted": True})()
 
     monkeypatch.setattr(reproduce, "run_scenario", interrupted)
-    before = _old_run(tmp_path / "report")
+    before = _old_run(tmp_path / "report", "report.md")
     with pytest.raises(KeyboardInterrupt, match="interrupted in quadrotor"):
         reproduce.reproduce(tmp_path / "report", horizon=0.1, log=lambda line: None)
     assert _tree(tmp_path / "report") == before and [p.name for p in tmp_path.iterdir()] == ["report"]
@@ -440,7 +462,7 @@ def test_an_interrupted_reproduce_writes_no_report(tmp_path, monkeypatch):
 @pytest.mark.slow
 def test_analyze_replaces_its_folder_whole(tmp_path):
     out = tmp_path / "analysis"
-    _old_run(out)
+    _old_run(out, "analysis.json")
     assert main(["analyze", "quadrotor_paper", "--confirm-horizon", "0", "--grid", "5", "--t-max", "1", "--orders",
                  "2", "--out", str(out)]) == EXIT_OK
     assert set(_tree(out)) == {"analysis.json", "delay_sweep.png", "eigenvalues.png", "link_loop_bode.png",
