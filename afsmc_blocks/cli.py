@@ -17,6 +17,7 @@ import argparse
 import contextlib
 import signal
 import sys
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -103,8 +104,10 @@ def _run(args) -> int:
     out = _out_folder(args, Path("runs") / scenario.name, "metrics.json")
     print(f"{scenario.name}: {scenario.description or scenario.plant} — {scenario.n_agents} agents, "
           f"controller {scenario.settings.variant}, engine {scenario.resolved_engine()}, horizon {scenario.horizon} s")
-    outcome = run_scenario(scenario, out, progress=True, backend=args.backend, keep_partial=args.keep_partial,
-                           command=args.command_line)
+    with warnings.catch_warnings():  # an interrupt is said below, in the summary, not as a warning
+        warnings.filterwarnings("ignore", message="simulation interrupted at", category=UserWarning)
+        outcome = run_scenario(scenario, out, progress=True, backend=args.backend, keep_partial=args.keep_partial,
+                               command=args.command_line)
     timing = outcome.document["timing"]
     took = (f"build {timing['build_s']:.2f} s, simulate {timing['simulate_s']:.2f} s, accuracy estimate "
             f"{timing['accuracy_s']:.2f} s")

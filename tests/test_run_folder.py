@@ -311,10 +311,13 @@ def test_metrics_record_how_the_run_was_made(tmp_path):
     assert set(STATUSES) == {"complete", "interrupted", "diverged"}
 
 
-def test_the_written_scenario_reproduces_the_run(tmp_path):
+@pytest.mark.parametrize("scenario,extra", [
+    ("quadrotor_paper", ["--set", "delay=0.2", "--set", "agents[2].initial.x=-0.7", "--controller", "conventional"]),
+    ("quadrotor_swarm", ["--set", "agents=7", "--set", "graph=bidir", "--method", "dopri5"]),  # generated agents
+])
+def test_the_written_scenario_reproduces_the_run(tmp_path, scenario, extra):
     first, second = tmp_path / "first", tmp_path / "second"
-    assert main(["run", "quadrotor_paper", "--out", str(first), *SHORT, "--set", "delay=0.2", "--set",
-                 "agents[2].initial.x=-0.7", "--controller", "conventional"]) == EXIT_OK
+    assert main(["run", scenario, "--out", str(first), *SHORT, *extra]) == EXIT_OK
     assert main(["run", str(first / "scenario.toml"), "--out", str(second)]) == EXIT_OK
     assert (first / "trajectories.csv").read_bytes() == (second / "trajectories.csv").read_bytes()
     one, two = (json.loads((f / "metrics.json").read_text()) for f in (first, second))
@@ -325,8 +328,11 @@ def test_the_written_scenario_reproduces_the_run(tmp_path):
     assert one == two
     with open(first / "trajectories.csv") as handle:
         header = next(csv.reader(handle))
-    x = np.loadtxt(first / "trajectories.csv", delimiter=",", skiprows=1)[0, header.index("agent2.x1[0]")]
-    assert x == -0.7  # the override is in the written scenario
+    data = np.loadtxt(first / "trajectories.csv", delimiter=",", skiprows=1)
+    if scenario == "quadrotor_paper":
+        assert data[0, header.index("agent2.x1[0]")] == -0.7  # the override is in the written scenario
+    else:
+        assert "agent7.x1[0]" in header and "agent8.x1[0]" not in header and one["method"] == "dopri5"
 
 
 # ---------------------------------------------------------------- interrupts
@@ -356,33 +362,42 @@ def _env():
             "MPLBACKEND": "Agg"}
 
 
-def _interrupt(tmp_path: Path, signum: int, *extra) -> tuple[subprocess.CompletedProcess, Path]:
-    """Start a long ``afsmc run`` on the numpy backend, send ``signum`` once its progress bar moves."""
-    out = tmp_path / "run"
+def _signal_when(argv: list, tmp_path: Path, signum: int, ready) -> subprocess.CompletedProcess:
+    """Start ``afsmc ARGV``, send ``signum`` once ``ready(stderr so far)`` is true; the finished process."""
     err_path = tmp_path / "stderr.txt"
-    argv = [sys.executable, "-m", "afsmc_blocks.cli", "run", "quadrotor_paper", "--out", str(out), "--backend",
-            "numpy", "--set", "simulation.horizon=200", *extra]
+    argv = [sys.executable, "-m", "afsmc_blocks.cli", *argv]
     with open(err_path, "w") as err:
         proc = subprocess.Popen(argv, cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=err, text=True)
         deadline = time.monotonic() + 120
-        while proc.poll() is None and time.monotonic() < deadline and not re.search(r"\| [1-9]\d*/200000",
-                                                                                   err_path.read_text()):
+        while proc.poll() is None and time.monotonic() < deadline and not ready(err_path.read_text()):
             time.sleep(0.1)
         assert proc.poll() is None, err_path.read_text()
         proc.send_signal(signum)
         stdout, _ = proc.communicate(timeout=120)
-    return subprocess.CompletedProcess(argv, proc.returncode, stdout, err_path.read_text()), out
+    return subprocess.CompletedProcess(argv, proc.returncode, stdout, err_path.read_text())
 
 
-@pytest.mark.parametrize("signum,code", [
-    (signal.SIGINT, EXIT_INTERRUPTED),
-    pytest.param(signal.SIGTERM, EXIT_TERMINATED, marks=pytest.mark.slow),
+def _interrupt(tmp_path: Path, signum: int, *extra, backend: str = "numpy") -> tuple[subprocess.CompletedProcess,
+                                                                                    Path]:
+    """Start a long ``afsmc run``, send ``signum`` once its progress bar has moved."""
+    out = tmp_path / "run"
+    horizon = 200 if backend == "numpy" else 5000  # a minute or more of integration either way
+    steps = re.compile(rf"\| [1-9]\d*/{horizon * 1000}")
+    argv = ["run", "quadrotor_paper", "--out", str(out), "--backend", backend, "--set",
+            f"simulation.horizon={horizon}", *extra]
+    return _signal_when(argv, tmp_path, signum, lambda err: steps.search(err)), out
+
+
+@pytest.mark.parametrize("signum,code,backend", [
+    (signal.SIGINT, EXIT_INTERRUPTED, "numpy"),
+    pytest.param(signal.SIGTERM, EXIT_TERMINATED, "numpy", marks=pytest.mark.slow),
+    pytest.param(signal.SIGTERM, EXIT_TERMINATED, "c", marks=pytest.mark.slow),  # between two calls of the kernel
 ])
-def test_an_interrupted_run_writes_nothing_and_leaves_the_previous_run(tmp_path, signum, code):
+def test_an_interrupted_run_writes_nothing_and_leaves_the_previous_run(tmp_path, signum, code, backend):
     before = _old_run(tmp_path / "run")
-    proc, out = _interrupt(tmp_path, signum)
+    proc, out = _interrupt(tmp_path, signum, backend=backend)
     assert proc.returncode == code, proc.stderr
-    assert "INTERRUPTED at t = " in proc.stdout and "of 200 s" in proc.stdout
+    assert "INTERRUPTED at t = " in proc.stdout and f"of {200 if backend == 'numpy' else 5000} s" in proc.stdout
     assert "nothing written" in proc.stdout and "wrote" not in proc.stdout
     name = {signal.SIGINT: "Ctrl-C (SIGINT)", signal.SIGTERM: "SIGTERM"}[signum]
     assert proc.stderr.rstrip().endswith(f"afsmc: interrupted by {name}") and "Traceback" not in proc.stderr
@@ -481,3 +496,22 @@ def test_export_fmu_replaces_the_file_with_the_umask_mode(tmp_path):
         os.umask(previous)
     assert target.read_bytes()[:2] == b"PK" and stat.S_IMODE(target.stat().st_mode) == 0o640
     assert [p.name for p in tmp_path.iterdir()] == ["agent2.fmu"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("command,marker,signum,code", [
+    (["analyze", "quadrotor_paper"], "analysis.json", signal.SIGTERM, EXIT_TERMINATED),
+    (["reproduce", "--horizon", "500"], "report.md", signal.SIGINT, EXIT_INTERRUPTED),
+])
+def test_an_interrupted_analysis_or_report_leaves_the_previous_one(tmp_path, command, marker, signum, code):
+    """The signal comes while the command works in its temporary folder (which exists from its start)."""
+    out = tmp_path / "out"
+    before = _old_run(out, marker)
+    partial = tmp_path / ".out.partial-"
+    proc = _signal_when([*command, "--out", str(out)], tmp_path, signum,
+                        lambda err: any(p.name.startswith(partial.name) for p in tmp_path.iterdir()))
+    assert proc.returncode == code, proc.stderr
+    name = {signal.SIGINT: "Ctrl-C (SIGINT)", signal.SIGTERM: "SIGTERM"}[signum]
+    assert proc.stderr.rstrip().endswith(f"afsmc: interrupted by {name}; nothing written, the output is as it was")
+    assert "Traceback" not in proc.stderr and _tree(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "stderr.txt"]
