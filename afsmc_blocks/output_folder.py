@@ -72,12 +72,16 @@ def check_folder(path, option: str = "--out", marker: str | None = None) -> Path
     Raises
     ------
     OutputPathError
-        When ``path`` is an existing file, a folder of something else, lies under a file, or its
-        parent cannot be written.
+        When ``path`` is an existing file, a folder of something else, the current folder or one
+        that holds it, lies under a file, or its parent cannot be written.
     """
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputPathError(f"{option} {path}: is a file, not a folder; give a folder (or move the file away)")
+    here = Path.cwd()
+    if path.exists() and (path.resolve() == here or path.resolve() in here.parents):
+        raise OutputPathError(f"{option} {path}: is the current folder or holds it, which cannot be replaced; give a "
+                              "folder inside it, e.g. runs/NAME")
     if marker is not None and path.is_dir() and not (path / marker).is_file() and any(path.iterdir()):
         raise OutputPathError(f"{option} {path}: is a folder of other files (it holds no {marker}), which the "
                               "output would replace; give a new folder, or an earlier output's")

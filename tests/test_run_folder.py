@@ -87,6 +87,15 @@ def test_only_an_earlier_output_or_an_empty_folder_is_replaced(tmp_path):
                                "home/thesis.tex": b"years of work"}
 
 
+@pytest.mark.parametrize("where", [".", ".."])
+def test_the_current_folder_is_never_replaced(tmp_path, monkeypatch, where):
+    run = tmp_path / "run"
+    _old_run(run)
+    monkeypatch.chdir(run)
+    with pytest.raises(OutputPathError, match=f"^--out {re.escape(where)}: is the current folder or holds it"):
+        check_folder(where, marker="metrics.json")
+
+
 def test_a_failed_write_removes_the_parents_it_made(tmp_path):
     with pytest.raises(RuntimeError), output_folder(tmp_path / "a" / "b" / "out") as folder:
         (folder / "x").write_text("x")
