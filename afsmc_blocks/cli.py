@@ -17,6 +17,7 @@ import argparse
 import contextlib
 import signal
 import sys
+import threading
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -64,6 +65,9 @@ def _stop_on_signals() -> Iterator[_Signals]:
         raise KeyboardInterrupt(_SIGNAL_NAMES[signum])
 
     _SIGNALS.received = None
+    if threading.current_thread() is not threading.main_thread():  # only the main thread may take signals
+        yield _SIGNALS
+        return
     previous = {sig: signal.getsignal(sig) for sig in _SIGNAL_NAMES}
     for sig in _SIGNAL_NAMES:
         signal.signal(sig, handler)

@@ -524,3 +524,28 @@ def test_an_interrupted_analysis_or_report_leaves_the_previous_one(tmp_path, com
     assert proc.stderr.rstrip().endswith(f"afsmc: interrupted by {name}; nothing written, the output is as it was")
     assert "Traceback" not in proc.stderr and _tree(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "stderr.txt"]
+
+
+def test_main_runs_outside_the_main_thread(tmp_path):
+    """Signals can only be taken in the main thread: elsewhere (a worker thread, a notebook's) main runs without."""
+    import threading
+
+    codes = []
+    worker = threading.Thread(target=lambda: codes.append(main(["run", "quadrotor_paper", "--out",
+                                                                str(tmp_path / "run"), *SHORT])))
+    worker.start()
+    worker.join()
+    assert codes == [EXIT_OK] and json.loads((tmp_path / "run" / "metrics.json").read_text())["status"] == "complete"
+
+
+def test_main_restores_the_signal_handlers_it_replaced(tmp_path):
+    def mine(signum, frame):
+        raise AssertionError("not called")
+
+    previous = signal.signal(signal.SIGTERM, mine)
+    try:
+        assert main(["run", "quadrotor_paper", "--out", str(tmp_path / "run"), *SHORT]) == EXIT_OK
+        assert signal.getsignal(signal.SIGTERM) is mine
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGTERM, previous)
