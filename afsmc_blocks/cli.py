@@ -116,7 +116,8 @@ def _run(args) -> int:
     took = (f"build {timing['build_s']:.2f} s, simulate {timing['simulate_s']:.2f} s, accuracy estimate "
             f"{timing['accuracy_s']:.2f} s")
     if outcome.interrupted:
-        reached = f"t = {outcome.t_end:.6g} s of {scenario.horizon:g} s"
+        reached = (f"t = {outcome.t_end:.6g} s of {scenario.horizon:g} s" if outcome.t_end is not None else
+                   f"its start (horizon {scenario.horizon:g} s)")
         if args.keep_partial:
             print(outcome.table())
             print(f"INTERRUPTED at {reached}: {took}; wrote the partial run to {out}/ "

@@ -429,7 +429,7 @@ def test_keep_partial_writes_an_interrupted_run_labelled_as_such(tmp_path, signu
     assert doc["accuracy"]["note"] == "the run was interrupted: no estimate"
 
 
-@pytest.mark.parametrize("samples", [1, 2])
+@pytest.mark.parametrize("samples", [0, 1, 2])
 def test_keep_partial_of_a_run_stopped_at_its_start(tmp_path, monkeypatch, samples):
     """Ctrl-C after one or two samples: a labelled partial run all the same (metrics need two samples)."""
     import dataclasses
@@ -444,12 +444,14 @@ def test_keep_partial_of_a_run_stopped_at_its_start(tmp_path, monkeypatch, sampl
                                    states=result.states[:samples], interrupted=True, _index={})
 
     monkeypatch.setattr(run, "simulate", cut_short)
-    outcome = run_scenario(load_scenario("quadrotor_paper", SHORT[1::2]), tmp_path / "run", keep_partial=True)
+    assert main(["run", "quadrotor_paper", "--out", str(tmp_path / "run"), "--keep-partial", *SHORT]) == \
+        EXIT_INTERRUPTED
     doc = json.loads((tmp_path / "run" / "metrics.json").read_text())
-    assert outcome.interrupted and doc["status"] == "interrupted" and doc["t_end"] == 0.01 * (samples - 1)
-    assert (doc["sync"] is None) == (samples == 1)
-    data = np.loadtxt(tmp_path / "run" / "trajectories.csv", delimiter=",", skiprows=1, ndmin=2)
-    assert data.shape[0] == samples
+    assert doc["status"] == "interrupted" and doc["t_end"] == (0.01 * (samples - 1) if samples else None)
+    assert (doc["sync"] is None) == (samples < 2)
+    with open(tmp_path / "run" / "trajectories.csv") as handle:
+        assert len(list(csv.reader(handle))) == 1 + samples
+    assert (tmp_path / "run" / "consensus.png").exists() == (samples > 1)
 
 
 def test_inside_interrupts_propagate_ctrl_c_stops_the_run():
