@@ -551,3 +551,19 @@ def test_main_restores_the_signal_handlers_it_replaced(tmp_path):
         assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+@pytest.mark.slow  # the code generation before the compiler takes seconds
+def test_an_interrupted_export_leaves_the_previous_fmu(tmp_path, monkeypatch, capsys):
+    import afsmc_blocks.fmi.export as export
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(export, "compile_binary", interrupted)
+    (tmp_path / "agent2.fmu").write_bytes(b"an earlier FMU")
+    assert main(["export-fmu", "quadrotor_paper", "--agent", "2", "--out", str(tmp_path / "agent2.fmu")]) == \
+        EXIT_INTERRUPTED
+    err = capsys.readouterr().err
+    assert err == "afsmc: interrupted by Ctrl-C (SIGINT); nothing written, the output is as it was\n"
+    assert _tree(tmp_path) == {"agent2.fmu": b"an earlier FMU"}
