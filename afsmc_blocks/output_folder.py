@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -50,6 +51,11 @@ def _check_writable(path: Path, option: str, wanted: str) -> None:
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise OutputPathError(f"{option} {path}: cannot write in {ancestor} (permission denied); give a path in a "
                               "folder you can write to")
+    try:  # the permission bits do not tell everything (root, read-only or virtual file systems): try it
+        os.rmdir(tempfile.mkdtemp(prefix=".afsmc-probe-", dir=ancestor))
+    except OSError as exc:
+        raise OutputPathError(f"{option} {path}: cannot write in {ancestor} ({exc.strerror.lower()}); give a path in "
+                              "a folder you can write to") from None
 
 
 def check_folder(path, option: str = "--out", marker: str | None = None) -> Path:

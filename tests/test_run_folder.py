@@ -176,13 +176,20 @@ def test_an_unwritable_parent_is_refused_by_permissions(tmp_path, monkeypatch):
     assert check_folder(tmp_path / "free" / "run") == tmp_path / "free" / "run"
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a 0555 folder anyway")
-def test_a_read_only_folder_is_refused(tmp_path):
+def test_a_folder_that_cannot_be_written_is_refused(tmp_path, capsys):
+    """A 0555 folder refuses the run before any work; root writes into one anyway, so as root the folder is one
+    of /proc, where nobody can make a folder (the check tries, it does not trust the permission bits)."""
     locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o555)
+    places = [Path("/proc")] if os.geteuid() == 0 else [locked]
     try:
-        assert main(["run", "quadrotor_paper", "--out", str(locked / "run")]) == EXIT_BAD_INPUT
+        for place in places:
+            assert main(["run", "quadrotor_paper", "--out", str(place / "afsmc-run")]) == EXIT_BAD_INPUT
+            message = capsys.readouterr().err.strip().splitlines()
+            assert len(message) == 1 and message[0].startswith(f"afsmc: error: --out {place / 'afsmc-run'}: cannot "
+                                                               f"write in {place}")
+            assert not (place / "afsmc-run").exists()
     finally:
         locked.chmod(0o755)
     assert list(locked.iterdir()) == []
