@@ -152,6 +152,10 @@ class Scenario:
     generated : bool
         True when the agents come from ``[generate]``.
     description : str
+    data : dict or None
+        The scenario as TOML values after the overrides (what a run folder's ``scenario.toml`` holds).
+    overrides : tuple of str
+        The ``key=value`` overrides applied to the file (:func:`load_scenario`).
     """
 
     name: str
@@ -179,6 +183,8 @@ class Scenario:
     record: Record | None = None
     threads: int | None = None
     warnings: tuple[str, ...] = ()
+    data: dict | None = None
+    overrides: tuple = ()
 
     @property
     def n_agents(self) -> int:
@@ -588,7 +594,8 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
                     model_parameters=shared_model, agents=agents, graph=graph, delay=delay, settings=settings,
                     reference=reference, horizon=horizon, dt=dt, output_step=output_step, engine=engine,
                     generated=generated, description=raw["description"], method=method, record=record,
-                    threads=threads, warnings=warnings, **tolerances, **target)
+                    threads=threads, warnings=warnings, data=copy.deepcopy(dict(data)), **tolerances,
+                    **target)
 
 
 def _check_delays(source: str, delay, horizon: float, dt: float, method: str, engine: str) -> tuple[str, ...]:
@@ -1013,12 +1020,13 @@ def load_scenario(path, overrides: Sequence[str] = (), given_as: Mapping[str, st
     data = read_toml(path, lambda why: ScenarioError(f"{source}: cannot read the scenario file ({why})"),
                      lambda why: ScenarioError(f"{source}: not valid TOML: {why}"))
     try:
-        return parse_scenario(apply_overrides(data, overrides, source), source)
+        scenario = parse_scenario(apply_overrides(data, overrides, source), source)
     except ScenarioError as exc:
         given = _override_of(str(exc), source, overrides)
         if given is None:
             raise
         raise ScenarioError(f"{exc} (from {(given_as or {}).get(given, f'--set {given}')})") from None
+    return dataclasses.replace(scenario, overrides=tuple(overrides))
 
 
 def _override_of(message: str, source: str, overrides: Sequence[str]) -> str | None:
