@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import signal
 import sys
 import threading
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from .engines import BACKENDS, METHODS
@@ -85,27 +86,63 @@ def _out_folder(args, default: Path, marker: str) -> Path:
     return check_folder(Path(args.out) if args.out else default, "--out", marker)
 
 
-def _overrides(args) -> list[str]:
-    extra = list(args.set or [])
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors on one line as every other bad input: ``afsmc run: error: argument --threads:
+    ... (afsmc run --help lists the options)``."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} ({self.prog} --help lists the options)\n")
+
+
+def _number(kind: type, low: float, *, included: bool = True, what: str = "") -> Callable[[str], float]:
+    """An argparse type: a finite number of ``kind`` (int or float) at least ``low`` (above it if not included)."""
+    bound = f"{'>=' if included else '>'} {low:g}"
+    noun = "a whole number" if kind is int else "a finite number"
+
+    def convert(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {noun} {bound}{what}, got {text!r}") from None
+        if not math.isfinite(value) or value < low or (not included and value == low):
+            raise argparse.ArgumentTypeError(f"must be {noun} {bound}{what}, got {text!r}")
+        return value
+
+    convert.__name__ = kind.__name__
+    return convert
+
+
+_SECONDS = " (seconds)"
+
+
+def _options(args) -> dict[str, str]:
+    """The scenario keys the command's options set, as ``key=value`` -> the option as typed."""
+    given = {}
     if args.controller:
-        extra.append(f'controller.variant="{args.controller}"')
+        given[f'controller.variant="{args.controller}"'] = f"--controller {args.controller}"
     if getattr(args, "engine", None):
-        extra.append(f'simulation.engine="{args.engine}"')
+        given[f'simulation.engine="{args.engine}"'] = f"--engine {args.engine}"
     if getattr(args, "method", None):
-        extra.append(f'simulation.method="{args.method}"')
+        given[f'simulation.method="{args.method}"'] = f"--method {args.method}"
     if getattr(args, "accuracy", None) is not None:
-        extra.append(f"simulation.accuracy={args.accuracy!r}")
+        given[f"simulation.accuracy={args.accuracy!r}"] = f"--accuracy {args.accuracy!r}"
     if getattr(args, "threads", None) is not None:
-        extra.append(f"simulation.threads={args.threads}")
-    return extra
+        given[f"simulation.threads={args.threads}"] = f"--threads {args.threads}"
+    return given
+
+
+def _overrides(args) -> list[str]:
+    return [*(args.set or []), *_options(args)]
 
 
 def _run(args) -> int:
     from .run import run_scenario
     from .scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, _overrides(args))
+    scenario = load_scenario(args.scenario, _overrides(args), _options(args))
     out = _out_folder(args, Path("runs") / scenario.name, "metrics.json")
+    for warning in scenario.warnings:
+        print(f"afsmc: warning: {warning}", file=sys.stderr)
     print(f"{scenario.name}: {scenario.description or scenario.plant} — {scenario.n_agents} agents, "
           f"controller {scenario.settings.variant}, engine {scenario.resolved_engine()}, horizon {scenario.horizon} s")
     with warnings.catch_warnings():  # an interrupt is said below, in the summary, not as a warning
@@ -143,6 +180,9 @@ def _run(args) -> int:
 
 
 def _reproduce(args) -> int:
+    if args.diagrams is not None and not Path(args.diagrams).is_dir():
+        raise ValueError(f"--diagrams {args.diagrams}: not a folder; give the folder of the scenario files (e.g. a "
+                         "copy of the packaged ones: quadrotor_paper.toml, rip_paper.toml, ...), or leave it out")
     from .reproduce import reproduce
 
     report = reproduce(_out_folder(args, Path("runs/reproduce"), "report.md"), diagrams=args.diagrams,
@@ -155,7 +195,7 @@ def _analyze(args) -> int:
     from .output_folder import output_folder
     from .scenario import load_scenario
 
-    scenario = load_scenario(args.scenario, _overrides(args))
+    scenario = load_scenario(args.scenario, _overrides(args), _options(args))
     out = _out_folder(args, Path("runs") / scenario.name / "analysis", "analysis.json")
     chart_axes = _chart_axes(args) if args.chart else None
     if chart_axes is not None:  # an unknown key or a bad value fails now, before the analysis runs
@@ -207,9 +247,13 @@ def _chart_axes(args):
     import numpy as np
 
     from .analysis.chart import DELAY_KEYS, ChartError
+    from .scenario import canonical_key
 
     if args.chart_points < 2:
         raise ChartError(f"--chart-points must be at least 2, got {args.chart_points}")
+    if canonical_key(args.chart[0]) == canonical_key(args.chart[1]):
+        raise ChartError(f"--chart: the two keys must differ, got {args.chart[0]!r} and {args.chart[1]!r} (both "
+                         f"{canonical_key(args.chart[0])})")
     ranges = {}
     for item in args.chart_range or []:
         key, sep, text = item.partition("=")
@@ -220,14 +264,14 @@ def _chart_axes(args):
             raise ChartError(f"--chart-range {item}: expected KEY=LO:HI with numbers, e.g. controller.c=1:5") from None
         if not sep or not sep2 or not (lo_v < hi_v):
             raise ChartError(f"--chart-range {item}: expected KEY=LO:HI with LO < HI")
-        ranges[key.strip()] = (lo_v, hi_v)
-    unknown = set(ranges) - set(args.chart)
+        ranges[canonical_key(key.strip())] = (lo_v, hi_v)  # delay and delay.T are one key
+    unknown = set(ranges) - {canonical_key(key) for key in args.chart}
     if unknown:
         raise ChartError(f"--chart-range names {sorted(unknown)}, which are not --chart keys {args.chart}")
     axes = []
     for key in args.chart:
-        if key in ranges:
-            lo_v, hi_v = ranges[key]
+        if canonical_key(key) in ranges:
+            lo_v, hi_v = ranges[canonical_key(key)]
         elif key in DELAY_KEYS:
             lo_v, hi_v = 0.0, args.t_max
         else:
@@ -244,6 +288,8 @@ def _export_fmu(args) -> int:
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario, list(args.set or []))
+    if args.agent > scenario.n_agents:
+        raise ValueError(f"--agent {args.agent}: {scenario.source} has agents 1..{scenario.n_agents}")
     if args.out is not None:  # before the code generation and the compiler
         check_file(args.out, "--out", suffix=".fmu")
     interfaces = {"me": ("me",), "cs": ("cs",), "both": ("me", "cs")}[args.kind]
@@ -316,7 +362,7 @@ def _names(kind: str) -> list[str]:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="afsmc", description="Synchronised adaptive fuzzy sliding-mode control of networked under-actuated "
         "systems under communication delay.",
         epilog="Exit codes: 0 success, 2 bad input or an output path that cannot be written (nothing written), "
@@ -340,11 +386,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--method", choices=METHODS,
                      help="integration (overrides simulation.method): rk4 = fixed step dt (default); bs23, dopri5 = "
                           "error-controlled steps of the flat engine (C backend; simulation.rtol, simulation.atol)")
-    run.add_argument("--accuracy", type=float, metavar="E",
+    run.add_argument("--accuracy", type=_number(float, 0, included=False), metavar="E",
                      help="largest error wanted in the positions (overrides simulation.accuracy): the step (rk4, "
                           "at most simulation.dt) or the tolerances are chosen for it from trial runs; exit code 4 "
                           "when the run's own error estimate stays above it")
-    run.add_argument("--threads", type=int, metavar="N",
+    run.add_argument("--threads", type=_number(int, 1), metavar="N",
                      help="threads of the flat engine's C backend (overrides simulation.threads; default: the cores; "
                           "they pay from a few thousand agents on, with the same results for any N)")
     run.add_argument("--keep-partial", dest="keep_partial", action="store_true",
@@ -366,25 +412,27 @@ def _parser() -> argparse.ArgumentParser:
                          f"a TOML file or a packaged scenario ({', '.join(_names('scenario'))}).")
     ana.add_argument("scenario", help=_SCENARIO_HELP)
     ana.add_argument("--out", help="output folder")
-    ana.add_argument("--order", type=int, default=4, help="Padé order of the linearisation (default 4)")
-    ana.add_argument("--t-max", dest="t_max", type=float, default=4.0, help="largest delay swept (default 4 s)")
-    ana.add_argument("--orders", type=int, nargs="+", default=[2, 4, 6], metavar="K",
+    ana.add_argument("--order", type=_number(int, 1), default=4, help="Padé order of the linearisation (default 4)")
+    ana.add_argument("--t-max", dest="t_max", type=_number(float, 0, included=False, what=_SECONDS), default=4.0,
+                     help="largest delay swept (default 4 s)")
+    ana.add_argument("--orders", type=_number(int, 1), nargs="+", default=[2, 4, 6], metavar="K",
                      help="Padé orders of the delay sweep; the largest also finds the margin (default 2 4 6)")
-    ana.add_argument("--grid", type=int, default=25, help="delays of the coarse margin search (default 25)")
-    ana.add_argument("--confirm-horizon", dest="confirm_horizon", type=float, default=50.0,
+    ana.add_argument("--grid", type=_number(int, 2), default=25, help="delays of the coarse margin search (default 25)")
+    ana.add_argument("--confirm-horizon", dest="confirm_horizon", type=_number(float, 0, what=_SECONDS), default=50.0,
                      help="seconds of the nonlinear check on each side of a margin (0 skips it; default 50)")
     ana.add_argument("--engine", choices=("blocks", "flat"), default="flat",
                      help="engine of the simulation that gives the weights (default flat)")
     ana.add_argument("--method", dest="analysis_method", choices=("spectral", "pade"), default="spectral",
                      help="how the margin and the crossings are found: spectral = the exact characteristic roots of "
                           "the delay network (default), pade = the Padé network's rightmost eigenvalue")
-    ana.add_argument("--count", type=int, default=10, help="rightmost characteristic roots reported (default 10)")
+    ana.add_argument("--count", type=_number(int, 1), default=10,
+                     help="rightmost characteristic roots reported (default 10)")
     ana.add_argument("--chart", nargs=2, metavar=("KEY1", "KEY2"),
                      help="also write a stability chart over two scenario keys (as --set spells them, e.g. delay.T "
                           "controller.c) into chart.png, chart.json and chart.csv")
     ana.add_argument("--chart-range", dest="chart_range", action="append", metavar="KEY=LO:HI",
                      help="range of a chart key (needed except for delay.T, which defaults to 0:--t-max). Repeatable.")
-    ana.add_argument("--chart-points", dest="chart_points", type=int, default=12,
+    ana.add_argument("--chart-points", dest="chart_points", type=_number(int, 2), default=12,
                      help="values per chart axis (default 12)")
     ana.add_argument("--controller", choices=VARIANTS, help="controller variant")
     ana.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (as in run)")
@@ -395,7 +443,7 @@ def _parser() -> argparse.ArgumentParser:
                          "(Model Exchange and/or Co-Simulation) of one agent, its plant or its controller. The "
                          f"scenario is a TOML file or a packaged scenario ({', '.join(_names('scenario'))}).")
     fmu.add_argument("scenario", help=_SCENARIO_HELP)
-    fmu.add_argument("--agent", type=int, required=True, help="the agent to export (from 1)")
+    fmu.add_argument("--agent", type=_number(int, 1), required=True, help="the agent to export (from 1)")
     fmu.add_argument("--out", help="the .fmu to write (default <plant>_<block><agent>.fmu in fmus/build/ of a source "
                      "checkout, else in ~/.cache/afsmc_blocks/fmus/)")
     fmu.add_argument("--fmi", choices=("2", "3"), default="2", help="FMI version: 2 (2.0, default) or 3 (3.0)")
@@ -416,7 +464,7 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("sweep", help="sweep file or packaged sweep name, e.g. sweep_delay_margin or my_sweep.toml (its "
                      "scenario is relative to it)")
     swp.add_argument("--out", help="sweep folder (default: runs/<sweep-name>/)")
-    swp.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")
+    swp.add_argument("--workers", type=_number(int, 1), help="local worker processes (default: the number of cores)")
     swp.add_argument("--scheduler", metavar="ADDRESS",
                      help="run on a Dask distributed cluster, e.g. tcp://host:8786 (pip install afsmc-blocks[sweep])")
     swp.add_argument("--plot", action="store_true", help="write heat maps / curves / histograms into DIR/plots/")
@@ -430,7 +478,8 @@ def _parser() -> argparse.ArgumentParser:
                          "and labelled extra variants; write DIR/report.md side by side with the paper's numbers.")
     rep.add_argument("--out", default="runs/reproduce", help="report folder (default: runs/reproduce)")
     rep.add_argument("--diagrams", help="folder of the scenario files (default: the packaged scenarios)")
-    rep.add_argument("--horizon", type=float, help="override every scenario's horizon (seconds)")
+    rep.add_argument("--horizon", type=_number(float, 0, included=False, what=_SECONDS),
+                     help="override every scenario's horizon (seconds)")
     rep.add_argument("--engine", choices=("blocks", "flat"), help="simulation engine for every run")
     rep.set_defaults(handler=_reproduce)
     return parser

@@ -51,12 +51,14 @@ import numpy as np
 from .controllers import ADAPTIVE_SIGNS, PHI_MODES, VARIANTS, AFSMCLaw, ControllerSettings, initial_controller_state
 from .defaults import DELAY, DT, HORIZON, OUTPUT_STEP, RECORD_ALL_AGENTS
 from .engines import METHODS, auto_engine, engine_names
+from .engines.grid import delay_step
 from .engines.record import RECORD_WORDS, Record
 from .errors import AFSMCError, SingularPhiError
 from .fuzzy import gaussian_basis
 from .graph import CommunicationGraph, graph_from_arrays, named_graph
+from .names import name_problem
 from .network import AgentSpec, Network, build_network
-from .plants import get_plant
+from .plants import PLANT_NAMES, get_plant
 from .resources import DIAGRAMS_PACKAGE, packaged_folder
 from .signals import AGENT_SIGNALS
 
@@ -144,6 +146,9 @@ class Scenario:
         What a run keeps (``simulation.record``, ``simulation.record_agents``); None: every output and state.
     threads : int or None
         Threads of the flat engine's C backend (``simulation.threads``; None: the cores).
+    warnings : tuple of str
+        What is allowed but probably not meant (e.g. a delay longer than the horizon), each naming the
+        file and the key; ``afsmc run`` prints them and the run folder's ``metrics.json`` keeps them.
     generated : bool
         True when the agents come from ``[generate]``.
     description : str
@@ -177,6 +182,7 @@ class Scenario:
     max_steps: int | None = None
     record: Record | None = None
     threads: int | None = None
+    warnings: tuple[str, ...] = ()
     data: dict | None = None
     overrides: tuple = ()
 
@@ -248,6 +254,14 @@ def _mapping_of_numbers(source: str, key: str, value) -> dict:
     return {k: _number(source, f"{key}.{k}", v) for k, v in value.items()}
 
 
+def _check_domains(source: str, key: str, values: Mapping[str, float], plant) -> None:
+    """Every value of ``values`` (true or assumed parameters) lies in its parameter's physical domain."""
+    for name, value in values.items():
+        problem = plant.header.parameter_problem(name, value)
+        if problem is not None:
+            raise _fail(source, f"{key}.{name}", problem)
+
+
 def _agents(source: str, raw: dict, plant) -> tuple[list[dict], bool]:
     names = plant.state_names
     if raw["agents"] is not None and raw["generate"]["count"] is not None:
@@ -295,10 +309,14 @@ def _agents(source: str, raw: dict, plant) -> tuple[list[dict], bool]:
 def _graph(source: str, raw: dict, n: int) -> CommunicationGraph:
     g = raw["graph"]
     kind = _choice(source, "graph.kind", g["kind"], _GRAPH_KINDS)
+    if g["seed"] is not None and (isinstance(g["seed"], bool) or not isinstance(g["seed"], int) or g["seed"] < 0):
+        raise _fail(source, "graph.seed", f"must be a whole number >= 0 (the seed of kind = 'random_tree'), got "
+                                          f"{g['seed']!r}")
     try:
         if kind == "explicit":
             if g["adjacency"] is None or g["pinning"] is None:
                 raise _fail(source, "graph", "kind = 'explicit' needs adjacency = [[...]] and pinning = [...]")
+            _check_table(source, g["adjacency"], g["pinning"])
             graph = graph_from_arrays(g["adjacency"], g["pinning"])
         else:
             if g["adjacency"] is not None or g["pinning"] is not None:
@@ -313,6 +331,27 @@ def _graph(source: str, raw: dict, n: int) -> CommunicationGraph:
     return graph
 
 
+def _check_table(source: str, adjacency, pinning) -> None:
+    """``graph.adjacency`` is a square table of numbers and ``graph.pinning`` one number per agent."""
+    if not isinstance(adjacency, list) or not adjacency or not all(isinstance(row, list) for row in adjacency):
+        raise _fail(source, "graph.adjacency", f"must be a table of rows, adjacency = [[0, 0], [1, 0]] (row i: the "
+                                               f"weights agent i gives each sender), got {adjacency!r}")
+    lengths = [len(row) for row in adjacency]
+    if any(n != len(adjacency) for n in lengths):
+        raise _fail(source, "graph.adjacency", f"must be N x N with N = {len(adjacency)} rows; the rows have "
+                                               f"{', '.join(map(str, lengths))} entries")
+    for i, row in enumerate(adjacency, start=1):
+        for j, value in enumerate(row, start=1):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise _fail(source, f"graph.adjacency[{i}][{j}]", f"must be a number, got {value!r}")
+    if not isinstance(pinning, list) or len(pinning) != len(adjacency):
+        raise _fail(source, "graph.pinning", f"must be a list of {len(adjacency)} numbers (one gain per agent, as "
+                                             f"many as adjacency has rows), got {pinning!r}")
+    for i, value in enumerate(pinning, start=1):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise _fail(source, f"graph.pinning[{i}]", f"must be a number, got {value!r}")
+
+
 def _delay(source: str, raw: dict, graph: CommunicationGraph):
     d = raw["delay"]
     if d["links"] is None:
@@ -320,12 +359,19 @@ def _delay(source: str, raw: dict, graph: CommunicationGraph):
     if not isinstance(d["links"], list):
         raise _fail(source, "delay.links", "must be a list of { from = j, to = i, T = seconds }")
     delays = {}
+    given_at = {}
     edges = {(j, i) for j, i, _ in graph.edges}
     for k, link in enumerate(d["links"], start=1):
         where = f"delay.links[{k}]"
         if not isinstance(link, Mapping) or set(link) != set(_LINK_KEYS):
             raise _fail(source, where, f"each link needs exactly from, to and T, got {link!r}")
         pair = (link["from"], link["to"])
+        if pair in given_at:
+            first = given_at[pair]
+            raise _fail(source, where, f"link {pair[0]} -> {pair[1]} is given twice, as delay.links[{first}] (T = "
+                                       f"{d['links'][first - 1]['T']!r}) and delay.links[{k}] (T = {link['T']!r}); "
+                                       "give each link once")
+        given_at[pair] = k
         if pair not in edges:
             raise _fail(source, where,
                         f"there is no link {pair[0]} -> {pair[1]} in the graph; links are {sorted(edges)}")
@@ -339,6 +385,11 @@ def _delay(source: str, raw: dict, graph: CommunicationGraph):
 def _settings(source: str, raw: dict) -> ControllerSettings:
     c = raw["controller"]
     fz = c["fuzzy"]
+    centres = fz["centres"]
+    if centres is not None and (not isinstance(centres, list)
+                                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in centres)):
+        raise _fail(source, "controller.fuzzy.centres", f"must be a list of numbers (strictly increasing), got "
+                                                        f"{centres!r}")
     try:
         basis = gaussian_basis(_number(source, "controller.fuzzy.scale", fz["scale"], positive=True),
                                centres=fz["centres"],
@@ -450,9 +501,24 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     ScenarioError
         Naming the file, the key and the fix, for the first problem found.
     """
+    if isinstance(data, Mapping) and "scenario" in data and not set(data) & {"plant", "agents", "generate"}:
+        raise ScenarioError(f"{source}: this is a sweep file (it names a base scenario = ... and its axes), not a "
+                            f"scenario file: run it with afsmc sweep {source}")
     raw = _merge(source, "", SCHEMA, data)
-    if not raw["name"] or not isinstance(raw["name"], str):
-        raise _fail(source, "name", "every scenario needs a name = \"...\"")
+    if raw["name"] is None:
+        raise _fail(source, "name", "every scenario needs a name = \"...\" (it names the run folder)")
+    problem = name_problem(raw["name"])
+    if problem is not None:
+        raise _fail(source, "name", problem)
+    if not isinstance(raw["description"], str):
+        raise _fail(source, "description", f"must be a string (one line about the scenario), got "
+                                           f"{raw['description']!r}")
+    if raw["plant"]["name"] is None:
+        raise _fail(source, "plant.name", f"every scenario names its plant: [plant] name = one of "
+                                          f"{', '.join(PLANT_NAMES)}")
+    if not isinstance(raw["plant"]["name"], str):
+        raise _fail(source, "plant.name", f"must be the name of a plant ({', '.join(PLANT_NAMES)}), got "
+                                          f"{raw['plant']['name']!r}")
     try:
         plant = get_plant(raw["plant"]["name"])
     except KeyError as exc:
@@ -461,6 +527,7 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     shared_model = _mapping_of_numbers(source, "plant.model_parameters", raw["plant"]["model_parameters"])
     for key, values in (("plant.parameters", shared_true), ("plant.model_parameters", shared_model)):
         _check_keys(source, f"{key}.", values, plant.parameter_names)
+        _check_domains(source, key, values, plant)
     reference = raw["reference"]
     if reference is None:
         reference = [0.0] * plant.n
@@ -477,6 +544,7 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
         for key, values in ((f"agents[{k}].parameters", entry["parameters"]),
                             (f"agents[{k}].model_parameters", entry["model_parameters"])):
             _check_keys(source, f"{key}.", values, plant.parameter_names)
+            _check_domains(source, key, values, plant)
         spec = AgentSpec(plant, entry["initial"], parameters=true or None, model_parameters=model or None)
         try:
             spec.initial_vector(k)
@@ -491,8 +559,16 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     output_step = _number(source, "simulation.output_step", sim["output_step"], positive=True)
     if output_step < dt:
         raise _fail(source, "simulation.output_step", f"must be >= dt ({dt}), got {output_step}")
+    stated = isinstance(data.get("simulation"), Mapping) and "output_step" in data["simulation"]
+    if output_step > horizon and not stated:  # the default spacing, on a horizon shorter than it: start and end
+        output_step = max(horizon, dt)
+    elif output_step > horizon:
+        raise _fail(source, "simulation.output_step", f"{output_step} s is longer than the horizon "
+                                                      f"simulation.horizon = {horizon} s: there would be no sample "
+                                                      "between the start and the end; make it at most the horizon")
     engine = _choice(source, "simulation.engine", sim["engine"], ENGINES)
     method = _choice(source, "simulation.method", sim["method"], METHODS)
+    warnings = _check_delays(source, delay, horizon, dt, method, engine)
     tolerances = {}
     for key in ("rtol", "atol", "max_step"):
         if sim[key] is None:
@@ -518,7 +594,24 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
                     model_parameters=shared_model, agents=agents, graph=graph, delay=delay, settings=settings,
                     reference=reference, horizon=horizon, dt=dt, output_step=output_step, engine=engine,
                     generated=generated, description=raw["description"], method=method, record=record,
-                    threads=threads, data=copy.deepcopy(dict(data)), **tolerances, **target)
+                    threads=threads, warnings=warnings, data=copy.deepcopy(dict(data)), **tolerances,
+                    **target)
+
+
+def _check_delays(source: str, delay, horizon: float, dt: float, method: str, engine: str) -> tuple[str, ...]:
+    """The fixed step's delays are commensurate (refused otherwise); a delay past the horizon is a warning."""
+    values = sorted(set(delay.values())) if isinstance(delay, dict) else [delay]
+    key = "delay.links" if isinstance(delay, dict) else "delay.T"
+    if method == "rk4" and engine != "fmu":
+        try:
+            delay_step(values, dt)
+        except ValueError as exc:
+            raise _fail(source, key, f"{exc} (simulation.dt = {dt} s)") from None
+    longest = max(values, default=0.0)
+    if longest > horizon:
+        return (f"{source}: {key}: the delay {longest} s is longer than the horizon simulation.horizon = "
+                f"{horizon} s: no packet sent during the run arrives before it ends",)
+    return ()
 
 
 def _accuracy(source: str, sim: Mapping, method: str, engine: str) -> dict:
@@ -810,6 +903,9 @@ def apply_overrides(data: Mapping, overrides: Sequence[str], source: str = "<sce
         key = key.strip()
         if not sep or not key:
             raise _fail(source, f"--set {item}", "expected key=value, e.g. --set delay=1.0")
+        if any(not part.strip() for part in key.split(".")):
+            raise _fail(source, f"--set {item}", f"'{key}' is not a key: dotted names without empty parts, e.g. "
+                                                 "--set controller.c1=5")
         set_key(out, key, parse_value(text.strip()), source=source, where=f"--set {key}")
     return out
 
@@ -896,7 +992,7 @@ def find_scenario(name_or_path, kind: str = "scenario", error: type[ScenarioErro
                 f"packaged {kind}{hint}\npackaged {kind}s: {', '.join(names)}")
 
 
-def load_scenario(path, overrides: Sequence[str] = ()) -> Scenario:
+def load_scenario(path, overrides: Sequence[str] = (), given_as: Mapping[str, str] | None = None) -> Scenario:
     """Read, override and validate a scenario file.
 
     Parameters
@@ -906,6 +1002,9 @@ def load_scenario(path, overrides: Sequence[str] = ()) -> Scenario:
         (:func:`find_scenario`).
     overrides : sequence of str
         ``key=value`` strings, as given to ``afsmc run --set`` (:func:`apply_overrides`).
+    given_as : mapping, optional
+        How the user gave an override that is not a ``--set`` (``{'simulation.threads=0': '--threads 0'}``); a
+        message about a key an override set ends with it (``(from --set delay=-1)`` by default).
 
     Returns
     -------
@@ -920,8 +1019,27 @@ def load_scenario(path, overrides: Sequence[str] = ()) -> Scenario:
     source = str(path)
     data = read_toml(path, lambda why: ScenarioError(f"{source}: cannot read the scenario file ({why})"),
                      lambda why: ScenarioError(f"{source}: not valid TOML: {why}"))
-    scenario = parse_scenario(apply_overrides(data, overrides, source), source)
+    try:
+        scenario = parse_scenario(apply_overrides(data, overrides, source), source)
+    except ScenarioError as exc:
+        given = _override_of(str(exc), source, overrides)
+        if given is None:
+            raise
+        raise ScenarioError(f"{exc} (from {(given_as or {}).get(given, f'--set {given}')})") from None
     return dataclasses.replace(scenario, overrides=tuple(overrides))
+
+
+def _override_of(message: str, source: str, overrides: Sequence[str]) -> str | None:
+    """The ``--set`` item that gave the key a message is about (None: the file did)."""
+    head = f"{source}: "
+    if not message.startswith(head):
+        return None
+    key = message[len(head):].split(": ", 1)[0]
+    for item in reversed(overrides):  # the last one setting a key is the one that counts
+        name = canonical_key(item.partition("=")[0].strip())
+        if key == name or key.startswith(f"{name}.") or name.startswith(f"{key}."):
+            return item
+    return None
 
 
 def read_toml(path: Path, unreadable: Callable[[str], Exception], invalid: Callable[[str], Exception]) -> dict:
@@ -940,9 +1058,12 @@ def read_toml(path: Path, unreadable: Callable[[str], Exception], invalid: Calla
     dict
     """
     try:
-        text = path.read_text()
+        text = path.read_bytes().decode("utf-8")
     except OSError as exc:
         raise unreadable(exc.strerror) from None
+    except UnicodeDecodeError as exc:
+        raise invalid(f"it is not a UTF-8 text file (byte 0x{exc.object[exc.start]:02x} at offset {exc.start} "
+                      "cannot be decoded); a scenario or sweep file is TOML text") from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
