@@ -107,6 +107,18 @@ class PlantDefinition:
         Strings as :func:`afsmc_blocks.units.parse_unit` reads them (``"rad/s"``, ``"kg.m2"``,
         ``"1"`` for dimensionless). Optional, but the shipped plants give every symbol one; an
         exported FMU carries them.
+    descriptions : Mapping[str, str]
+        What each state, input, cascaded state and measured signal is, in a few words (``"pitch angle"``),
+        by name: the column descriptions of a run's results (:mod:`afsmc_blocks.engines.columns`). Optional;
+        the shipped plants describe every one.
+    positions : tuple of str
+        One original state per channel: the one the reference ``x_d`` of channel ``k`` is a position of.
+        At rest (``x^2 = x^3 = x^4 = 0``) ``x^1 = x_d`` puts it at a value the figures draw as that
+        channel's reference (:meth:`Plant.rest_state`). Optional (the figures then show
+        ``x^1``).
+    groups : Mapping[str, tuple of str]
+        States drawn together in one figure, by title (the quadrotor's ``"attitude": ("phi", "theta",
+        "psi")``). Optional.
     """
 
     name: str
@@ -124,6 +136,9 @@ class PlantDefinition:
     z_of_x: sp.Matrix | None = None
     domain: tuple[DomainBound, ...] = ()
     units: Mapping[str, str] = field(default_factory=dict)
+    descriptions: Mapping[str, str] = field(default_factory=dict)
+    positions: tuple[str, ...] = ()
+    groups: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -154,6 +169,12 @@ class PlantHeader:
         Unit of each symbol by name (see :class:`PlantDefinition`).
     invertible : bool
         The definition has the inverse map ``z_of_x``.
+    descriptions : Mapping[str, str]
+        What each state, input, cascaded state and measured signal is (see :class:`PlantDefinition`).
+    positions : tuple of str
+        The state the reference of each channel is a position of (see :class:`PlantDefinition`).
+    groups : Mapping[str, tuple of str]
+        States drawn together in one figure, by title (see :class:`PlantDefinition`).
     """
 
     name: str
@@ -165,9 +186,12 @@ class PlantHeader:
     domain: tuple[DomainBound, ...] = ()
     units: Mapping[str, str] = field(default_factory=dict)
     invertible: bool = False
+    descriptions: Mapping[str, str] = field(default_factory=dict)
+    positions: tuple[str, ...] = ()
+    groups: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
 
     def __post_init__(self):
-        for name in ("states", "inputs", "cascaded", "measured", "domain"):
+        for name in ("states", "inputs", "cascaded", "measured", "domain", "positions"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
         n = len(self.inputs)
         if len(self.cascaded) != 4 * n:
@@ -186,6 +210,30 @@ class PlantHeader:
                 parse_unit(unit)
             except UnitError as exc:
                 raise UnitError(f"plant '{self.name}', symbol '{name}': {exc}") from None
+        if not isinstance(self.descriptions, Mapping):
+            raise TypeError(f"plant '{self.name}': descriptions must be a mapping signal name -> text")
+        signals = {*self.states, *self.inputs, *self.cascaded, *self.measured}
+        for name, text in self.descriptions.items():
+            if name not in signals:
+                raise ValueError(f"plant '{self.name}': descriptions names '{name}', which is not a state, input, "
+                                 "cascaded state or measured signal of the plant")
+            if not isinstance(text, str) or not text.strip():
+                raise ValueError(f"plant '{self.name}': the description of '{name}' must be a non-empty string")
+        if self.positions and len(self.positions) != n:
+            raise ValueError(f"plant '{self.name}': positions needs one state per channel ({n}), got "
+                             f"{list(self.positions)}")
+        wrong = [name for name in self.positions if name not in self.states]
+        if wrong:
+            raise ValueError(f"plant '{self.name}': positions names {wrong}, which are not states of the plant "
+                             f"({', '.join(self.states)})")
+        if not isinstance(self.groups, Mapping):
+            raise TypeError(f"plant '{self.name}': groups must be a mapping title -> state names")
+        object.__setattr__(self, "groups", {str(title): tuple(names) for title, names in self.groups.items()})
+        for title, names in self.groups.items():
+            wrong = [name for name in names if name not in self.states]
+            if not names or wrong:
+                raise ValueError(f"plant '{self.name}': the group '{title}' must name states of the plant "
+                                 f"({', '.join(self.states)}), got {list(names)}")
 
     @property
     def unit_names(self) -> list[str]:
@@ -204,7 +252,8 @@ class PlantHeader:
         return cls(name=d.name, parameters=dict(d.parameters), states=tuple(str(v) for v in d.z),
                    inputs=tuple(str(v) for v in d.u), cascaded=tuple(str(v) for v in d.x),
                    measured=tuple(str(v) for v in d.w), domain=tuple(d.domain), units=dict(d.units),
-                   invertible=d.z_of_x is not None)
+                   invertible=d.z_of_x is not None, descriptions=dict(d.descriptions), positions=tuple(d.positions),
+                   groups=dict(d.groups))
 
 
 @dataclass(frozen=True)
@@ -538,9 +587,66 @@ class Plant:
         """Unit strings by symbol name (validated with the header)."""
         return dict(self.header.units)
 
+    @property
+    def descriptions(self) -> dict[str, str]:
+        """What each state, input, cascaded state and measured signal is, by name (validated with the header)."""
+        return dict(self.header.descriptions)
+
     def missing_units(self) -> tuple[str, ...]:
         """Names of the states, inputs, cascaded states, measured signals and parameters without a unit."""
         return tuple(name for name in self.header.unit_names if name not in self.header.units)
+
+    def rest_state(self, reference, parameters: Mapping[str, float] | None = None) -> np.ndarray:
+        """The state at rest with ``x^1 = x_d``: the plant's positions solved for, every other state zero.
+
+        The positions (``PlantHeader.positions``) are found by Newton's method on
+        ``T(z)[x^1] = x_d`` (a few steps; the map is linear in them for the shipped plants), so the result
+        needs neither sympy nor an inverse map.
+
+        Parameters
+        ----------
+        reference : array_like, shape (n,)
+            ``x_d``.
+        parameters : mapping, optional
+            The parameters the agent's controller assumes (its cascaded map uses them).
+
+        Returns
+        -------
+        ndarray
+            The original-coordinate state.
+
+        Raises
+        ------
+        ValueError
+            If the plant names no positions, or Newton's method does not converge.
+        """
+        h, n = self.header, self.n
+        if not h.positions:
+            raise ValueError(f"plant '{self.name}' names no positions (PlantHeader.positions): its reference has no "
+                             "physical state to show")
+        target = np.asarray(reference, dtype=float).reshape(-1)
+        if target.shape != (n,):
+            raise ValueError(f"plant '{self.name}' has {n} channel(s); the reference {target.tolist()} has "
+                             f"{target.size} values")
+        p = self.parameter_vector(parameters)
+        index = [h.states.index(name) for name in h.positions]
+        z = np.zeros(len(h.states))
+
+        def residual(values):
+            z[index] = values
+            return np.asarray(self.to_cascaded(z, p), dtype=float)[:n] - target
+
+        values = target.copy()
+        for _ in range(20):
+            r = residual(values)
+            scale = 1e-6 * max(1.0, float(np.abs(values).max()))
+            jacobian = np.column_stack([(residual(values + scale * e) - residual(values - scale * e)) / (2 * scale)
+                                        for e in np.eye(n)])
+            values = values - np.linalg.solve(jacobian, r)
+            if np.abs(residual(values)).max() <= 1e-12 * max(1.0, float(np.abs(target).max())):
+                z[index] = values
+                return z.copy()
+        raise ValueError(f"plant '{self.name}': no rest state with x^1 = {target.tolist()} found")
 
     def domain_violation(self, z) -> str | None:
         """A message if ``z`` is outside the model's domain, else ``None``.

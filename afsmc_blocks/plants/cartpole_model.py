@@ -60,7 +60,13 @@ _HEADER = PlantHeader(
     units={"x": "m", "xdot": "m/s", "theta": "rad", "thetadot": "rad/s", "F": "N",
            "x1": "m", "x2": "m/s", "x3": "rad", "x4": "rad/s",
            "M_cart": "kg", "m_pole": "kg", "l_pole": "m", "J_pole": "kg.m2", "grav": "m/s2"},
-    invertible=True)
+    invertible=True,
+    descriptions={
+        "x": "cart position", "xdot": "cart velocity", "theta": "pole angle from the upright",
+        "thetadot": "pole angular rate", "F": "force on the cart",
+        "x1": "cascaded position x + L ln(sec theta + tan theta) (the cart position at rest)",
+        "x2": "rate of x1", "x3": "pole angle", "x4": "pole angular rate"},
+    positions=("x",), groups={"pole angle": ("theta",)})
 
 
 def _definition() -> PlantDefinition:
@@ -94,6 +100,9 @@ def _definition() -> PlantDefinition:
         z_of_x=sp.Matrix([x1 - L * sp.asinh(sp.tan(x3)), x2 - L * x4 / sp.cos(x3), x3, x4]),
         domain=_HEADER.domain,
         units=_HEADER.units,
+        descriptions=_HEADER.descriptions,
+        positions=_HEADER.positions,
+        groups=_HEADER.groups,
     )
 
 

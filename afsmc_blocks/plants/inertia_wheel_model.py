@@ -67,7 +67,14 @@ _HEADER = PlantHeader(
     units={"q1": "rad", "p1": "rad/s", "q2": "rad", "p2": "rad/s", "tau": "N.m",
            "x1": "rad", "x2": "rad/s", "x3": "rad", "x4": "rad/s",
            "m1": "kg", "lc1": "m", "I1": "kg.m2", "m2": "kg", "l1": "m", "I2": "kg.m2", "grav": "m/s2"},
-    invertible=True)
+    invertible=True,
+    descriptions={
+        "q1": "pendulum angle from the upright", "p1": "pendulum angular rate",
+        "q2": "wheel angle relative to the pendulum", "p2": "wheel angular rate relative to the pendulum",
+        "tau": "motor torque between pendulum and wheel",
+        "x1": "cascaded position q1 + (I2/d11) q2 ((I2/d11) q2 at rest)", "x2": "rate of x1",
+        "x3": "pendulum angle", "x4": "pendulum angular rate"},
+    positions=("q2",), groups={"pendulum angle": ("q1",)})
 
 
 def _definition() -> PlantDefinition:
@@ -99,6 +106,9 @@ def _definition() -> PlantDefinition:
         z_of_x=sp.Matrix([x3, x4, (x1 - x3) * d11 / I2, (x2 - x4) * d11 / I2]),
         domain=_HEADER.domain,
         units=_HEADER.units,
+        descriptions=_HEADER.descriptions,
+        positions=_HEADER.positions,
+        groups=_HEADER.groups,
     )
 
 

@@ -44,7 +44,16 @@ _HEADER = PlantHeader(
         "cd1": "kg/s", "cd2": "kg/s", "cd3": "kg/s", "cd4": "kg.m/s", "cd5": "kg.m/s", "cd6": "kg.m2/s",
         "JrOmega": "kg.m2/s",  # rotor angular momentum
         "kz_p": "1/s2", "kz_d": "1/s", "kpsi_p": "1/s2", "kpsi_d": "1/s",
-    })
+    },
+    descriptions={
+        "x": "position x", "y": "position y", "z": "altitude", "phi": "roll angle", "theta": "pitch angle",
+        "psi": "yaw angle", "xdot": "velocity x", "ydot": "velocity y", "zdot": "climb rate",
+        "phidot": "roll rate", "thetadot": "pitch rate", "psidot": "yaw rate",
+        "u3": "pitch torque", "u2": "roll torque",
+        "u1": "thrust of the altitude autopilot", "psi_m": "measured yaw angle", "psidot_m": "measured yaw rate",
+        "X1_0": "position x", "X1_1": "position y", "X2_0": "velocity x", "X2_1": "velocity y",
+        "X3_0": "pitch angle", "X3_1": "roll angle", "X4_0": "pitch rate", "X4_1": "roll rate"},
+    positions=("x", "y"), groups={"attitude": ("phi", "theta", "psi")})
 
 
 def _definition() -> PlantDefinition:
@@ -106,6 +115,9 @@ def _definition() -> PlantDefinition:
         g=g_matrix,
         domain=_HEADER.domain,
         units=_HEADER.units,
+        descriptions=_HEADER.descriptions,
+        positions=_HEADER.positions,
+        groups=_HEADER.groups,
     )
 
 

@@ -23,7 +23,13 @@ _HEADER = PlantHeader(
     units={"q1": "rad", "p1": "rad/s", "q2": "rad", "p2": "rad/s", "u": "rad/s2",
            "x1": "rad", "x2": "rad/s", "x3": "1", "x4": "1/s",  # x3 = tan q2 is a pure number
            "J2": "kg.m2", "m2": "kg", "L1": "m", "l1": "m", "l2": "m", "grav": "m/s2"},
-    invertible=True)
+    invertible=True,
+    descriptions={
+        "q1": "arm angle", "p1": "arm angular rate", "q2": "pendulum angle from the upright",
+        "p2": "pendulum angular rate", "u": "pendulum angular acceleration (the actuated input q2'')",
+        "x1": "cascaded position q1 + k1 ln(sec q2 + tan q2) (q1 at rest)", "x2": "rate of x1",
+        "x3": "tan of the pendulum angle", "x4": "rate of x3"},
+    positions=("q1",), groups={"pendulum angle": ("q2",)})
 
 
 def _definition() -> PlantDefinition:
@@ -67,6 +73,9 @@ def _definition() -> PlantDefinition:
         z_of_x=z_of_x,
         domain=_HEADER.domain,
         units=_HEADER.units,
+        descriptions=_HEADER.descriptions,
+        positions=_HEADER.positions,
+        groups=_HEADER.groups,
     )
 
 

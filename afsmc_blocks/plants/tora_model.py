@@ -75,7 +75,13 @@ _HEADER = PlantHeader(
     units={"x": "m", "xdot": "m/s", "theta": "rad", "thetadot": "rad/s", "N": "N.m",
            "x1": "m", "x2": "m/s", "x3": "rad", "x4": "rad/s",
            "M_cart": "kg", "m_rotor": "kg", "e_rotor": "m", "I_rotor": "kg.m2", "k_spring": "N/m"},
-    invertible=True)
+    invertible=True,
+    descriptions={
+        "x": "cart displacement from the spring's rest point", "xdot": "cart velocity", "theta": "rotor angle",
+        "thetadot": "rotor angular rate", "N": "motor torque on the rotor",
+        "x1": "position of the centre of mass of cart and rotor, x + a sin theta", "x2": "rate of x1",
+        "x3": "rotor angle", "x4": "rotor angular rate"},
+    positions=("x",), groups={"rotor angle": ("theta",)})
 
 
 def _definition() -> PlantDefinition:
@@ -110,6 +116,9 @@ def _definition() -> PlantDefinition:
         z_of_x=sp.Matrix([x1 - a * sp.sin(x3), x2 - a * sp.cos(x3) * x4, x3, x4]),
         domain=_HEADER.domain,
         units=_HEADER.units,
+        descriptions=_HEADER.descriptions,
+        positions=_HEADER.positions,
+        groups=_HEADER.groups,
     )
 
 
