@@ -123,10 +123,14 @@ def test_csv_has_a_time_column_and_named_signals(tmp_path):
     result = simulate(paper.rip_network(), 0.2, output_step=0.05)
     path = result.to_csv(tmp_path / "run.csv")
     header = path.read_text().splitlines()[0].split(",")
-    assert header[0] == "t" and "agent2.s[0]" in header and "plant3_q2" in header
+    # the plant's states by their own names, once (not again by their state labels)
+    assert header[0] == "t" and "agent2.s[0]" in header and "agent3.q2" in header and "plant3_q2" not in header
     data = np.loadtxt(path, delimiter=",", skiprows=1)
     np.testing.assert_allclose(data[:, 0], [0, 0.05, 0.1, 0.15, 0.2], atol=1e-12)
     np.testing.assert_allclose(data[:, header.index("agent2.s[0]")], result["agent2.s[0]"])
+    np.testing.assert_array_equal(data[:, header.index("agent3.q2")], result.states[:, result.state_labels.index(
+        "plant3_q2")])
+    assert len(header) == len(set(header)) == data.shape[1]
 
 
 def _scalar_loop(rhs, name="blowup"):

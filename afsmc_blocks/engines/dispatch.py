@@ -21,6 +21,7 @@ import numpy as np
 from .. import defaults
 from ..errors import CompiledBackendError
 from ..network import Network
+from .columns import describe_result
 from .flat_adaptive import ADAPTIVE_METHODS
 from .grid import check_horizon
 from .kernel import compiler
@@ -403,9 +404,11 @@ def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk
         result = chosen.run((system, start), float(t_final), options)
     else:
         result = chosen.run(model, float(t_final), options)
-    if chosen.records or record is None or not isinstance(model, Network):
+    if not isinstance(model, Network):
         return result
-    return select(result, record, model.n_agents, model.reference)
+    if not chosen.records and record is not None:
+        result = select(result, record, model.n_agents, model.reference)
+    return describe_result(model, result)
 
 
 def simulate_flat(network: Network, t_final: float, **options) -> SimulationResult:

@@ -50,6 +50,12 @@ class SimulationResult:
         sample there.
     termination : str
         Who asked to stop, when and why (empty unless :attr:`terminated`).
+    physical : dict name -> label
+        The plant's own signals of each kept agent by the names of its definition (``agent2.theta``,
+        ``agent2.u3``), each the label of the state or output it is (``plant2_theta``, ``agent2_u[0]``);
+        set by :meth:`describe` (:mod:`afsmc_blocks.columns` for a network's run).
+    column_info : dict name -> {"unit": str or None, "description": str}
+        The unit and meaning of every column of :attr:`columns` (empty until :meth:`describe`).
     """
 
     t: np.ndarray
@@ -68,6 +74,8 @@ class SimulationResult:
     engine: str = "blocks"
     terminated: bool = False
     termination: str = ""
+    physical: dict = field(default_factory=dict, repr=False)
+    column_info: dict = field(default_factory=dict, repr=False)
     _index: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):
@@ -76,9 +84,38 @@ class SimulationResult:
             self._index[display_name(label)] = ("outputs", k)
         for k, label in enumerate(self.state_labels):
             self._index.setdefault(label, ("states", k))
+        for name, label in self.physical.items():
+            self._index[name] = self._index[label]
+
+    def describe(self, physical: dict, column_info: dict) -> None:
+        """Name the plant's own signals and give every column its unit and meaning (in place).
+
+        Parameters
+        ----------
+        physical : dict name -> label
+            Names of the plant's states and inputs (``agent2.theta``) and the state or output label each one is.
+        column_info : dict name -> {"unit": str or None, "description": str}
+            For every column of :attr:`columns` (after ``physical`` is applied).
+
+        Raises
+        ------
+        KeyError
+            If ``physical`` names a label the result does not have, or ``column_info`` misses a column.
+        """
+        unknown = [label for label in physical.values() if label not in self._index]
+        if unknown:
+            raise KeyError(f"the result has no signal or state {unknown[0]!r} to name")
+        self.physical = dict(physical)
+        for name, label in self.physical.items():
+            self._index[name] = self._index[label]
+        missing = [name for name in self.columns if name not in column_info]
+        if missing:
+            raise KeyError(f"no unit and description for the column {missing[0]!r}")
+        self.column_info = {name: dict(column_info[name]) for name in self.columns}
 
     def __getitem__(self, name: str) -> np.ndarray:
-        """One signal or state by name (``agent1.x1[0]``, ``agent1_x1[0]`` or a state label)."""
+        """One signal or state by name (``agent1.x1[0]``, ``agent1_x1[0]``, a state label, or a plant signal
+        of :attr:`physical` such as ``agent2.theta``)."""
         try:
             where, k = self._index[name]
         except KeyError:
@@ -102,13 +139,29 @@ class SimulationResult:
             raise KeyError(f"agent {agent} has no signal '{signal}'")
         return self.outputs[:, cols]
 
+    def _layout(self) -> list[tuple[str, str, int]]:
+        """The CSV columns after ``t``: (name, where, index), the plant's signals first."""
+        named = set()
+        layout = []
+        for name, label in self.physical.items():
+            where, k = self._index[label]
+            layout.append((name, where, k))
+            if where == "states":
+                named.add(k)
+        layout += [(display_name(label), "outputs", k) for k, label in enumerate(self.output_labels)]
+        layout += [(label, "states", k) for k, label in enumerate(self.state_labels) if k not in named]
+        return layout
+
     @property
     def columns(self) -> list[str]:
-        """CSV column names: ``t``, every output (``agent<i>.<signal>[k]``), every state."""
-        return ["t", *map(display_name, self.output_labels), *self.state_labels]
+        """CSV column names: ``t``, the plant's own signals (:attr:`physical`: its states, which are then not
+        repeated by their state labels, and its inputs), every output (``agent<i>.<signal>[k]``), every other
+        state."""
+        return ["t", *(name for name, _, _ in self._layout())]
 
     def to_csv(self, path) -> Path:
-        """Write ``t``, every output and every state as CSV; return the path.
+        """Write ``t``, the plant's signals, every output and every other state as CSV (:attr:`columns`); return
+        the path.
 
         Parameters
         ----------
@@ -116,11 +169,18 @@ class SimulationResult:
             The file to write.
         """
         path = Path(path)
+        layout = self._layout()
+        outputs = np.array([k for _, where, k in layout if where == "outputs"], dtype=int)
+        states = np.array([k for _, where, k in layout if where == "states"], dtype=int)
+        # the layout's order, from the outputs and states taken as one block
+        position = {("outputs", k): j for j, k in enumerate(outputs)}
+        position.update({("states", k): len(outputs) + j for j, k in enumerate(states)})
+        order = np.array([position[(where, k)] for _, where, k in layout], dtype=int)
         with path.open("w", newline="") as handle:
             writer = csv.writer(handle)
-            writer.writerow(self.columns)
+            writer.writerow(["t", *(name for name, _, _ in layout)])
             for start in range(0, len(self.t), _CSV_ROWS):  # a block of rows at a time: bounded memory
                 stop = start + _CSV_ROWS
-                writer.writerows(np.column_stack([self.t[start:stop], self.outputs[start:stop],
-                                                  self.states[start:stop]]).tolist())
+                block = np.column_stack([self.outputs[start:stop][:, outputs], self.states[start:stop][:, states]])
+                writer.writerows(np.column_stack([self.t[start:stop], block[:, order]]).tolist())
         return path
