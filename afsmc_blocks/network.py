@@ -257,6 +257,12 @@ class Network:
         """The settings of agent ``agent``'s controller (its own, else the network's)."""
         return self.agents[agent - 1].settings or self.settings
 
+    def _repr_png_(self) -> bytes:
+        """The picture of the network (:mod:`afsmc_blocks.network_picture`): what a notebook shows."""
+        from .network_picture import network_png
+
+        return network_png(self.graph, self.delays)
+
     def output_index(self, agent: int, signal: str, channel: int = 0) -> int:
         """Index of ``agent<agent>_<signal>[channel]`` among the diagram outputs."""
         return self.system.output_labels.index(signal_label(agent, signal, channel))

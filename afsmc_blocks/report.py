@@ -9,6 +9,7 @@ import numpy as np
 
 from .digits import format_measured
 from .engines import SimulationResult
+from .engines.columns import signal_unit
 from .metrics import SyncMetrics, step_metrics, sync_metrics
 from .network import Network
 from .signals import signal_label
@@ -102,7 +103,7 @@ def format_metrics_table(metrics: dict, channel_names=None, errors: dict | None 
     metrics : dict
         From :func:`network_metrics`.
     channel_names : sequence of str, optional
-        Names of the channels (default: their indices).
+        Names of the channels (default: ``x1[k]``; no channel column when every agent has one channel).
     errors : dict, optional
         The estimated error of every metric, shaped as ``metrics`` (``{"agents": {i: [{metric: e}]},
         "sync": {"ise": e, ...}}``, :attr:`afsmc_blocks.accuracy.AccuracyEstimate.metric_errors`): each
@@ -112,11 +113,12 @@ def format_metrics_table(metrics: dict, channel_names=None, errors: dict | None 
     def cell(value, error, spec):
         return format_measured(value, error, fallback=spec)
 
+    single = channel_names is None and all(len(channels) == 1 for channels in metrics["agents"].values())
     head = ["agent", "ch", *[title for title, _, _ in _COLUMNS]]
     rows = []
     for agent, channels in metrics["agents"].items():
         for k, m in enumerate(channels):
-            name = channel_names[k] if channel_names else str(k)
+            name = channel_names[k] if channel_names else f"x1[{k}]"
             if m is None:
                 rows.append([str(agent), name, "(starts at the reference)"])
                 continue
@@ -131,6 +133,9 @@ def format_metrics_table(metrics: dict, channel_names=None, errors: dict | None 
             lines.append(" ".join(f"{v:>{w}}" for v, w in zip(r, widths)))
         else:
             lines.append(f"{r[0]:>{widths[0]}} {r[1]:>{widths[1]}}   {r[2]}")
+    if single:  # one channel: no channel column
+        lines = [line[:widths[0]] + line[widths[0] + 1 + widths[1]:] for line in lines]
+        lines[1] = "-" * len(lines[0])
     sync = metrics["sync"]
     if len(lines) > _TABLE_ROWS + 2:  # a large network: the first rows, then how many more
         lines = lines[:_TABLE_ROWS + 2] + [f"... ({len(lines) - 2 - _TABLE_ROWS} more rows in metrics.json)"]
@@ -202,10 +207,11 @@ def plot_network(network: Network, result: SimulationResult, out_dir, title: str
     """
     plt, out = pyplot_for_files(out_dir)
     n = len(network.reference)
+    plant = network.agents[0].plant
     kept = _kept_x1(network, result)
     summary = "sync_error" in result.output_labels
     band = summary and (len(kept) > _CURVES or not kept)
-    fig, axes = plt.subplots(n, 1, figsize=(7, 2.8 * n), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(n, 1, figsize=(7, 2.8 * n), sharex=True, squeeze=False, layout="constrained")
     for k in range(n):
         ax = axes[k, 0]
         if band:
@@ -217,13 +223,13 @@ def plot_network(network: Network, result: SimulationResult, out_dir, title: str
                 ax.plot(result.t, result.agent_signal(i, "x1")[:, k],
                         label=f"agent {i}" + (" (leader)" if i == 1 else ""))
         ax.axhline(network.reference[k], color="k", lw=0.8, ls="--", label="desired")
-        ax.set_ylabel(f"$x^1$ [{channel_names[k] if channel_names else k}]")
+        symbol = "$x^1$" if n == 1 else f"$x^1_{k}$" + (f" ({channel_names[k]})" if channel_names else "")
+        ax.set_ylabel(f"{symbol} [{signal_unit(plant, 'x1', k) or '?'}]")
         ax.grid(alpha=0.3)
     if len(kept) <= 20 or band:
         axes[0, 0].legend(loc="best", fontsize=8)
-    axes[-1, 0].set_xlabel("t (s)")
+    axes[-1, 0].set_xlabel("t [s]")
     fig.suptitle(title)
-    fig.tight_layout()
     paths = [out / "consensus.png"]
     fig.savefig(paths[0], dpi=120)
     plt.close(fig)
@@ -234,13 +240,13 @@ def plot_network(network: Network, result: SimulationResult, out_dir, title: str
         error = result["sync_error"]
     else:
         return paths
-    fig, ax = plt.subplots(figsize=(7, 3))
+    fig, ax = plt.subplots(figsize=(7, 3), layout="constrained")
     ax.semilogy(result.t, np.maximum(error, 1e-16))
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("E(t)")
+    ax.set_xlabel("t [s]")
+    units = {signal_unit(plant, "x1", k) for k in range(n)}
+    ax.set_ylabel(f"E(t) [{units.pop()}]" if len(units) == 1 else "E(t)")
     ax.set_title("synchronisation error against the leader")
     ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
     paths.append(out / "sync_error.png")
     fig.savefig(paths[1], dpi=120)
     plt.close(fig)

@@ -15,9 +15,11 @@ from pathlib import Path
 from . import defaults
 from .accuracy import joint_error
 from .digits import DIGITS_NOTE, format_error, format_measured
+from .engines.columns import signal_unit
 from .metrics import reduced_percentage
 from .run import RunOutcome, run_scenario
 from .scenario import load_scenario, packaged_diagrams
+from .units import combine, format_unit, parse_unit
 
 __all__ = ["PAPER_NUMBERS", "Experiment", "EXPERIMENTS", "reproduce", "default_diagrams"]
 
@@ -74,18 +76,20 @@ EXPERIMENTS = (
                "quadrotor_paper.toml", ("controller.c1=8", "controller.c2=12", "controller.c3=6"), paper=False,
                why="docs/theory.md §9.5: Table 4 is garbled; Table 2's (3, 6, 3) is the default"),
     Experiment("quadrotor_star", "ours: star topology (1 -> 2, 1 -> 3)", "quadrotor_paper.toml",
-               ("graph=star",), paper=False, why="docs/theory.md §13 #18: Fig. 1's topology is read as a chain"),
+               ("graph=star",), paper=False, why="docs/theory.md §13, entry 18: Fig. 1's topology is read as a chain"),
     Experiment("rip_unit", "ours: RIP with phi_mode = 'unit' (the paper's Phi = 1 remark)", "rip_paper.toml",
                ('controller.phi_mode="unit"',), paper=False,
-               why="docs/theory.md §8.4 / §13 #14: eq. 37 gives Phi ~ 45.6, not 1"),
+               why="docs/theory.md §8.4 / §13, entry 14: eq. 37 gives Phi ~ 45.6, not 1"),
     Experiment("quadrotor_eta0", "ours: eta = 0 (no sign term at t = 0)", "quadrotor_paper.toml",
                ("controller.eta=0",), ("proposed",), paper=False, why="docs/theory.md §5.3 sensitivity check"),
     Experiment("quadrotor_conv_k", "ours: conventional_k reading of the baseline", "quadrotor_paper.toml", (),
                ("conventional_k",), paper=False, why="docs/theory.md §5.4: u_rb = Phi^-1 k for every agent"),
     Experiment("quadrotor_printed_sign", "ours: the printed (minus) sign of eq. 23/24", "quadrotor_paper.toml",
-               ('controller.adaptive_sign="paper"',), ("proposed",), paper=False, why="docs/theory.md §5.3 / §13 #7"),
+               ('controller.adaptive_sign="paper"',), ("proposed",), paper=False,
+               why="docs/theory.md §5.3 / §13, entry 7"),
     Experiment("rip_printed_sign", "ours: RIP with the printed sign of eq. 23/24", "rip_paper.toml",
-               ('controller.adaptive_sign="paper"',), ("proposed",), paper=False, why="docs/theory.md §5.3 / §13 #7"),
+               ('controller.adaptive_sign="paper"',), ("proposed",), paper=False,
+               why="docs/theory.md §5.3 / §13, entry 7"),
 )
 
 
@@ -159,6 +163,23 @@ def _comparison_table(prop: RunOutcome, conv: RunOutcome) -> list[str]:
     return lines
 
 
+def _x1_unit(outcome: RunOutcome) -> str | None:
+    """The unit of the run's ``x^1`` when every channel has the same one (the unit of ``E(t)``)."""
+    plant = outcome.network.agents[0].plant
+    units = {signal_unit(plant, "x1", k) for k in range(plant.n)}
+    return units.pop() if len(units) == 1 else None
+
+
+def _with_unit(text: str, unit: str | None) -> str:
+    return text if unit is None or text == "—" else f"{text} {unit}"
+
+
+def _ise_unit(outcome: RunOutcome) -> str | None:
+    """``[x^1]^2 s``, the unit of the synchronisation ISE."""
+    unit = _x1_unit(outcome)
+    return None if unit is None else format_unit(combine((parse_unit(unit), 2), ({"s": 1}, 1)))
+
+
 def _summary_row(exp: Experiment, controller: str, outcome: RunOutcome) -> str:
     if outcome.diverged:
         err = outcome.error
@@ -167,8 +188,8 @@ def _summary_row(exp: Experiment, controller: str, outcome: RunOutcome) -> str:
                 f"{cause} | — | — | — |")
     sync = outcome.metrics["sync"]
     return (f"| {exp.title} | {controller} | {'yes' if sync.holds else 'no'} | "
-            f"{_measured(outcome, lambda m: m['sync'].final_error, '.2e')} | "
-            f"{_measured(outcome, lambda m: m['sync'].ise)} | "
+            f"{_with_unit(_measured(outcome, lambda m: m['sync'].final_error, '.2e'), _x1_unit(outcome))} | "
+            f"{_with_unit(_measured(outcome, lambda m: m['sync'].ise), _ise_unit(outcome))} | "
             f"{_measured(outcome, lambda m: _max_metric(m, 'rise_time'))} / "
             f"{_measured(outcome, lambda m: _max_metric(m, 't90'))} |")
 
@@ -276,6 +297,21 @@ def reproduce(out_dir, *, diagrams=None, horizon: float | None = None, engine: s
     return report
 
 
+def _x1_meanings(plans) -> list[str]:
+    """One line per plant of the runs: what its ``x^1`` is, with its unit, and its positions."""
+    lines, seen = [], set()
+    for _, _, scenario in plans:
+        plant = scenario.agents[0].plant
+        if plant.name in seen:
+            continue
+        seen.add(plant.name)
+        h = plant.header
+        channels = "; ".join(f"{h.descriptions.get(h.cascaded[k], h.cascaded[k])} [{signal_unit(plant, 'x1', k)}]"
+                             for k in range(plant.n))
+        lines.append(f"* {plant.name}: {channels}")
+    return lines
+
+
 def _report_lines(experiments, outcomes, plans) -> list[str]:
     first = plans[0][2]
     lines = ["# Reproduction of the paper's experiments", "",
@@ -283,7 +319,12 @@ def _report_lines(experiments, outcomes, plans) -> list[str]:
              "error are in the last table (docs/accuracy.md). Metrics as docs/theory.md §11: rise time = t90 − t10 "
              "of the normalised response (MATLAB `stepinfo`), "
              "t90 = first time at 90 %, overshoot in percent, the worst agent channel (x or y) per agent. "
-             "Nothing is tuned to the paper's numbers.", ""]
+             "Nothing is tuned to the paper's numbers.", "",
+             "The step metrics, E(t) and its ISE are those of the cascaded coordinate x^1, which the reference "
+             "x_d applies to (docs/theory.md §2); what it is, per plant:", "",
+             *_x1_meanings(plans), "",
+             "Each run's folder holds its trajectories by the plants' own names with units (trajectories.csv and "
+             "columns.json), the summary figure (summary.png) and the picture of its network (network.png).", ""]
     prop, conv = outcomes.get(("quadrotor", "proposed")), outcomes.get(("quadrotor", "conventional"))
     if prop and conv and not prop.diverged and not conv.diverged:
         lines += ["## Quadrotors: proposed vs conventional AFSMC (Fig. 8), side by side with the paper", ""]
@@ -291,12 +332,12 @@ def _report_lines(experiments, outcomes, plans) -> list[str]:
         lines += ["", "What differs from the paper, and why:", "", _leader_note(prop, conv),
                   _followers_note(prop, conv),
                   "* The paper does not define its rise time. Read as 10–90 % it rewards a later start, so t90 is "
-                  "shown too (docs/theory.md §11, §13 #21).",
+                  "shown too (docs/theory.md §11, §13, entry 21).",
                   "* The paper's numbers come from gains and MFs it does not fully state (Table 4 is garbled, Fig. 2 "
                   "is missing: docs/theory.md §9.5, §5.1). Our rows use docs/theory.md §12's defaults as they stand.",
                   "* \"Max overshoot 1.7163 vs 1.7455\" is read as stepinfo percent (docs/theory.md §11).", "",
-                  "![proposed](quadrotor/proposed/consensus.png)", "",
-                  "![conventional](quadrotor/conventional/consensus.png)", ""]
+                  "![proposed](quadrotor/proposed/outputs.png)", "",
+                  "![conventional](quadrotor/conventional/outputs.png)", ""]
     lines += ["## Every run", "",
               "| experiment | controller | sync holds | E(t_f) | ISE_sync | max rise / max t90 (s) |",
               "|---|---|---|---|---|---|"]
@@ -313,7 +354,8 @@ def _report_lines(experiments, outcomes, plans) -> list[str]:
                   "|---|---|---|---|---|---|", *rows, ""]
     lines += ["## Accuracy of every run", "",
               "Each run's estimated global error: the largest over samples, agents and channels of the positions "
-              "x^1, the sliding variables s and the adaptive weights, from a companion run on the flat engine "
+              "x^1 (in the unit of x^1), the sliding variables s and the adaptive weights, from a companion run on "
+              "the flat engine "
               "(docs/accuracy.md). Every number above is printed with the digits its own estimate supports.", "",
               "| experiment | controller | engine | integration | positions | s | weights | estimated by |",
               "|---|---|---|---|---|---|---|---|"]
@@ -327,6 +369,5 @@ def _report_lines(experiments, outcomes, plans) -> list[str]:
             outcome = outcomes[exp.key, controller]
             if not outcome.diverged:
                 lines += [f"**{exp.title} — {controller}**", "",
-                          f"![{exp.key} {controller}]({exp.key}/{controller}/consensus.png) "
-                          f"![{exp.key} {controller} sync]({exp.key}/{controller}/sync_error.png)", ""]
+                          f"![{exp.key} {controller}]({exp.key}/{controller}/summary.png)", ""]
     return lines

@@ -1,8 +1,12 @@
 """Run one scenario: build, simulate, measure, and write the run folder.
 
-The run folder holds ``trajectories.csv`` (``t`` and one column per signal,
-``agent<i>.<signal>[k]``), ``metrics.json`` (the contract below), and the plots
-``consensus.png`` and ``sync_error.png``.
+The run folder holds ``trajectories.csv`` (``t``, the plant's own signals of every kept agent by their names,
+``agent<i>.<state>`` and ``agent<i>.<input>``, then one column per controller signal, ``agent<i>.<signal>[k]``,
+and the other states), ``columns.json`` (the unit and description of every column,
+:mod:`afsmc_blocks.engines.columns`), ``metrics.json`` (the contract below), the picture of the network
+``network.png`` (:mod:`afsmc_blocks.network_picture`), the figures ``summary.png``, ``outputs.png``,
+``inputs.png``, ``sliding.png`` and one per group of plant states such as ``attitude.png``
+(:mod:`afsmc_blocks.figures`), and the plots of ``x^1`` and ``E(t)``, ``consensus.png`` and ``sync_error.png``.
 
 ``metrics.json``::
 
@@ -56,7 +60,9 @@ from .engines.memory import build_bytes, check_memory
 from .engines.record import Record
 from .errors import SimulationDivergedError
 from .network import Network
+from .plants import get_plant
 from .report import format_metrics_table, plot_network, run_metrics
+from .run_files import write_run_files
 from .scenario import Scenario
 
 __all__ = ["RunOutcome", "run_scenario", "metrics_document", "CHANNEL_KEYS"]
@@ -64,7 +70,6 @@ __all__ = ["RunOutcome", "run_scenario", "metrics_document", "CHANNEL_KEYS"]
 #: Keys of every channel entry in ``metrics.json``.
 CHANNEL_KEYS = ("rise_time", "t10", "t90", "overshoot_pct", "undershoot_pct", "peak", "settling_time", "iae")
 
-_CHANNEL_NAMES = {"quadrotor": ("x", "y")}
 
 
 @dataclass
@@ -101,6 +106,12 @@ class RunOutcome:
     choice: AccuracyChoice | None = None
 
     @property
+    def columns(self) -> dict:
+        """The unit and description of every column of ``trajectories.csv``, by column name (empty when the run
+        diverged): :attr:`~afsmc_blocks.engines.result.SimulationResult.column_info`."""
+        return {} if self.result is None else self.result.column_info
+
+    @property
     def diverged(self) -> bool:
         """True when the simulation blew up."""
         return self.error is not None
@@ -127,8 +138,18 @@ class RunOutcome:
 
 
 def channel_names(scenario: Scenario):
-    """Readable channel names of the scenario's plant (``x``, ``y`` for the quadrotor)."""
-    return _CHANNEL_NAMES.get(scenario.plant)
+    """Names of the channels of the scenario's plant in tables: the positions of a multi-channel plant
+    (``x``, ``y`` for the quadrotor, whose ``x^1`` is exactly its position), None for one channel (the table
+    then has no channel column).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    """
+    header = get_plant(scenario.plant).header
+    if len(header.inputs) == 1:
+        return None
+    return header.positions or tuple(f"x1[{k}]" for k in range(len(header.inputs)))
 
 
 def _record_entry(record: Record | None) -> dict:
@@ -202,7 +223,7 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
     -------
     RunOutcome
         A diverged run is returned (``outcome.diverged``), not raised; its folder then holds
-        only ``metrics.json`` with ``"diverged": true`` and the message.
+        ``metrics.json`` with ``"diverged": true`` and the message, and ``network.png``.
     """
     engine = engine or scenario.resolved_engine()
     record = record if record is not None else scenario.record
@@ -245,4 +266,5 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
             outcome.files.append(result.to_csv(out / "trajectories.csv"))
             outcome.files += plot_network(network, result, out, title=f"{scenario.name} ({scenario.settings.variant})",
                                           channel_names=channel_names(scenario))
+        outcome.files += write_run_files(network, result, out, title=f"{scenario.name} ({scenario.settings.variant})")
     return outcome

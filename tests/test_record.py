@@ -115,7 +115,9 @@ def test_a_summary_run_measures_what_a_full_run_measures(tmp_path):
     assert doc["sync"]["final_error"] == pytest.approx(outcome.document["sync"]["final_error"], rel=1e-12)
     header = (tmp_path / "summary" / "trajectories.csv").read_text().splitlines()[0].split(",")
     assert header == ["t", *summary_labels(2)]
-    assert sorted(p.name for p in (tmp_path / "summary").glob("*.png")) == ["consensus.png", "sync_error.png"]
+    # the summary keeps no per-agent signal: no figure of the attitude, the others drawn from the statistics
+    assert sorted(p.name for p in (tmp_path / "summary").glob("*.png")) == [
+        "consensus.png", "inputs.png", "network.png", "outputs.png", "sliding.png", "summary.png", "sync_error.png"]
     # a run that keeps x1 of a few agents: their step metrics, and no synchronisation metrics
     few = run_metrics(outcome.network, select(outcome.result, Record.of(["x1"], agents=(2, 3)), 12,
                                               outcome.network.reference))

@@ -1,0 +1,120 @@
+"""The figures of a run: the plant's quantities with their units, the reference at rest, bands for many agents."""
+
+import warnings
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from matplotlib.collections import PolyCollection  # noqa: E402
+
+from afsmc_blocks import paper, simulate  # noqa: E402
+from afsmc_blocks.engines.record import Record  # noqa: E402
+from afsmc_blocks.figures import LINES, run_panels, summary_figure, write_figures  # noqa: E402
+from afsmc_blocks.plants import get_plant  # noqa: E402
+from afsmc_blocks.scenario import load_scenario  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def quadrotor_run():
+    network = paper.quadrotor_network()
+    return network, simulate(network, 1.0, engine="flat", output_step=0.01)
+
+
+@pytest.fixture(scope="module")
+def rip_run():
+    network = paper.rip_network()
+    return network, simulate(network, 1.0, engine="flat", output_step=0.01)
+
+
+def _labels(fig):
+    return [ax.get_ylabel() for ax in fig.axes if ax.get_visible()]
+
+
+def test_every_axis_of_the_quadrotor_summary_has_the_unit_of_the_plant_definition(quadrotor_run):
+    network, result = quadrotor_run
+    h = get_plant("quadrotor").header
+    fig = summary_figure(network, result, title="quadrotors")
+    expected = [f"{name} [{h.units[name]}]" for name in ("x", "y", "phi", "theta", "psi", "u3", "u2")]
+    expected += ["s[0] [m/s3]", "s[1] [m/s3]", "E(t) [m]"]
+    assert _labels(fig) == expected
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    assert [ax.get_yscale() for ax in axes] == ["linear"] * 9 + ["log"]
+    assert all(ax.get_xlabel() == "t [s]" for ax in axes)
+    # the attitude: every agent's roll angle, the state of the result
+    roll = axes[2]
+    for k, line in enumerate(roll.get_lines()):
+        np.testing.assert_array_equal(line.get_ydata(), result[f"agent{k + 1}.phi"])
+    plt.close(fig)
+
+
+def test_the_outputs_are_the_positions_against_their_value_at_rest(rip_run):
+    network, result = rip_run
+    (outputs,) = [p for p in run_panels(network, result) if p.figure == "outputs"]
+    assert outputs.ylabel == "q1 [rad]"
+    assert {i: float(y[0]) for i, y in outputs.agents.items()} == {1: 0.10, 2: -0.10, 3: 0.05}  # the scenario's q1
+    plant = get_plant("rip")
+    p = plant.parameter_vector()
+    assert outputs.reference == pytest.approx(plant.from_cascaded([*network.reference, 0, 0, 0], p)[0], abs=1e-12)
+    quad = paper.quadrotor_network()
+    moved = simulate(quad, 0.05, engine="flat", output_step=0.05)
+    references = [p.reference for p in run_panels(quad, moved) if p.figure == "outputs"]
+    assert references == pytest.approx(list(quad.reference))
+
+
+def test_write_figures_writes_the_summary_and_one_figure_per_question_without_layout_warnings(rip_run, tmp_path):
+    network, result = rip_run
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a tight_layout (or any other) warning fails
+        paths = write_figures(network, result, tmp_path, title="rip", marker_time=0.5)
+    assert [p.name for p in paths] == ["summary.png", "outputs.png", "pendulum_angle.png", "inputs.png",
+                                       "sliding.png"]
+    assert all(p.stat().st_size > 0 for p in paths)
+
+
+def test_a_marked_time_is_a_vertical_line_on_every_panel(rip_run):
+    network, result = rip_run
+    fig = summary_figure(network, result, marker_time=0.25)
+    for ax in (ax for ax in fig.axes if ax.get_visible()):
+        assert any(np.all(np.asarray(line.get_xdata()) == 0.25) for line in ax.get_lines())
+    plt.close(fig)
+
+
+@pytest.fixture(scope="module")
+def swarm_run():
+    scenario = load_scenario("quadrotor_swarm", ["agents=14", "simulation.horizon=1.0", "simulation.output_step=0.02"])
+    network = scenario.build()
+    return network, simulate(network, 1.0, engine="flat", output_step=0.02, record=Record.of("all"))
+
+
+def test_more_than_ten_agents_are_a_band_over_the_followers_and_the_leader_apart(swarm_run):
+    network, result = swarm_run
+    assert network.n_agents > LINES
+    fig = summary_figure(network, result)
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    first = axes[0]  # position x: the band, the median, the leader and the reference
+    handles, labels = first.get_legend_handles_labels()
+    assert labels == ["followers: min..max (13)", "followers: median", "leader (agent 1)", "reference (at rest)"]
+    followers = np.stack([result[f"agent{i}.x"] for i in range(2, 15)])
+    (band,) = [c for c in first.collections if isinstance(c, PolyCollection)]
+    vertices = band.get_paths()[0].vertices
+    assert vertices[:, 1].max() == pytest.approx(followers.max()) and vertices[:, 1].min() == pytest.approx(
+        followers.min())
+    median, leader = first.get_lines()[:2]
+    np.testing.assert_allclose(median.get_ydata(), np.median(followers, axis=0))
+    np.testing.assert_array_equal(leader.get_ydata(), result["agent1.x"])
+    for ax in axes[:-1]:  # every per-agent panel: at most two curves, never one per agent
+        assert len([line for line in ax.get_lines() if len(line.get_xdata()) == len(result.t)]) == 2
+    plt.close(fig)
+
+
+def test_a_summary_record_draws_the_statistics(tmp_path):
+    scenario = load_scenario("quadrotor_swarm", ["agents=12", "simulation.horizon=0.5", "simulation.output_step=0.05"])
+    network = scenario.build()
+    result = simulate(network, 0.5, engine="flat", output_step=0.05, record=Record.of("summary"))
+    panels = run_panels(network, result)
+    assert [p.ylabel for p in panels] == ["x1[0] [m]", "x1[1] [m]", "max |u| [N.m]", "max |s| [m/s3]", "E(t) [m]"]
+    np.testing.assert_array_equal(panels[0].band[1], result["x1_max[0]"])
+    assert panels[-1].log
