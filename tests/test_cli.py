@@ -97,6 +97,15 @@ def test_reproduce_writes_a_report_side_by_side_with_the_paper(tmp_path):
         rows = [line for line in block.splitlines() if line.startswith("|")]
         assert len({len(re.findall(r"(?<!\\)\|", row)) for row in rows}) <= 1, block
     assert (tmp_path / "quadrotor" / "proposed" / "consensus.png").exists()
+    # physical names and units, and no development words
+    assert "* quadrotor: position x [m]; position y [m]" in report
+    assert "* rip: cascaded position q1 + k1 ln(sec q2 + tan q2) (q1 at rest) [rad]" in report
+    quadrotor_row = next(row for row in report.splitlines() if row.startswith("| Fig. 6 / Fig. 8") and "| proposed |"
+                         in row)  # the first: "Every run"
+    assert re.search(r"\| \S+ m \| \S+ m2\.s \|", quadrotor_row), quadrotor_row
+    assert not re.search(r"#\d|\bissue\b|\bround\b", report, flags=re.IGNORECASE)
+    images = re.findall(r"!\[[^]]*\]\(([^)]+)\)", report)
+    assert "quadrotor/proposed/summary.png" in images and all((tmp_path / image).is_file() for image in images)
 
 
 def test_a_diverged_run_keeps_the_cells_of_its_table_row():
