@@ -237,7 +237,9 @@ def draw_panel(ax, panel: Panel, t: np.ndarray, leaders=(1,), marker_time: float
     ax.set_title(panel.title, fontsize=9)
     ax.set_ylabel(panel.ylabel)
     ax.set_xlabel("t [s]")
-    ax.grid(alpha=0.3, which="both" if panel.log else "major")
+    ax.grid(alpha=0.3)
+    if panel.log:
+        ax.grid(alpha=0.1, which="minor")
     if legend and (ax.get_legend_handles_labels()[1]):
         ax.legend(loc="best", fontsize=7)
 
@@ -245,15 +247,20 @@ def draw_panel(ax, panel: Panel, t: np.ndarray, leaders=(1,), marker_time: float
 def _figure(plt, panels: list[Panel], t, leaders, marker_time, title: str, ncols: int):
     rows = -(-len(panels) // ncols)
     fig, axes = plt.subplots(rows, ncols, figsize=(4.6 * ncols, 2.7 * rows + 0.4), squeeze=False,
-                             sharex=True, layout="constrained")
+                             layout="constrained")
     for k, panel in enumerate(panels):
-        # one legend per figure for the agents (the first panel), each other panel only its reference
-        draw_panel(axes.flat[k], panel, t, leaders, marker_time, legend=k == 0 or not panel.agents)
+        draw_panel(axes.flat[k], panel, t, leaders, marker_time, legend=False)
         axes.flat[k].xaxis.set_tick_params(labelbottom=True)  # a panel without one below it shows its times
     for ax in axes.flat[len(panels):]:
         ax.set_visible(False)
     if title:
         fig.suptitle(title)
+    # one legend for the figure, below the panels (it covers no curve, and costs no search for a place): the
+    # entries of the first panel, which every per-agent panel shares; a statistic's panel is named by its title
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 2 * ncols), fontsize=8,
+                   frameon=False)
     return fig
 
 

@@ -20,6 +20,7 @@ Every artist carries a ``gid`` naming what it shows (``agent<i>``, ``link<j>to<i
 from __future__ import annotations
 
 import io
+import textwrap
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -194,7 +195,7 @@ def _detailed(ax, graph: CommunicationGraph, delays: Mapping[tuple[int, int], fl
     words = [f"{graph.n_agents} agents, {graph.n_links} links"]
     if leaders:
         words.append(f"leader: agent {', '.join(map(str, sorted(leaders)))} (red)")
-    words.append(f"pinned (dashed, from x_d): {_agents(pinned)}"
+    words.append(f"pinned to x_d (dashed): {'agent ' if len(pinned) == 1 else ''}{_agents(pinned)}"
                  + (f", b = {gains[0]:g}" if len(gains) == 1 else ""))
     if not label_each and values:
         words.append(f"every link {values[0]:g} s late" if len(values) == 1
@@ -280,7 +281,9 @@ def draw_network(graph: CommunicationGraph, delays: Mapping[tuple[int, int], flo
         fig = Figure(figsize=(max(4.0, width * scale + 0.4), height * scale + 0.8), layout="constrained")
         ax = fig.subplots()
         words = _detailed(ax, graph, delays, scale)
-    fig.suptitle(f"{title}\n{words}" if title else words, fontsize=9)
+    width = max(30, int(fig.get_figwidth() * 13))  # characters of a title line at this size
+    text = "\n".join(textwrap.fill(line, width, break_on_hyphens=False) for line in words.splitlines())
+    fig.suptitle(f"{title}\n{text}" if title else text, fontsize=9)
     return fig
 
 

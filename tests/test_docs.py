@@ -65,7 +65,7 @@ def test_the_front_page_links_every_part_and_shows_its_figure(site):
         assert f'href="{target}' in page, target
     text = re.sub(r"<[^>]+>", "", page)  # code is highlighted word by word
     assert "make demo" in text and "make test" in text
-    assert [p.name for p in _images(html / "index.html")] == ["quadrotor_consensus.png"]
+    assert [p.name for p in _images(html / "index.html")] == ["quadrotor_summary.png", "quadrotor_network.png"]
 
 
 def _modules():

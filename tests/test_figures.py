@@ -97,6 +97,9 @@ def test_more_than_ten_agents_are_a_band_over_the_followers_and_the_leader_apart
     first = axes[0]  # position x: the band, the median, the leader and the reference
     handles, labels = first.get_legend_handles_labels()
     assert labels == ["followers: min..max (13)", "followers: median", "leader (agent 1)", "reference (at rest)"]
+    # one legend for the figure with these entries, none on the axes
+    assert len(fig.legends) == 1 and [t.get_text() for t in fig.legends[0].get_texts()] == labels
+    assert all(ax.get_legend() is None for ax in axes)
     followers = np.stack([result[f"agent{i}.x"] for i in range(2, 15)])
     (band,) = [c for c in first.collections if isinstance(c, PolyCollection)]
     vertices = band.get_paths()[0].vertices

@@ -10,6 +10,10 @@ the link outputs, the states, and the *summary*: statistics over all agents at e
 * ``tracking_error``: ``max_i ||x_i^1 - x_d||_inf``;
 * ``u_absmax``, ``s_absmax``: the largest ``|u|`` and ``|s|`` over agents and channels.
 
+The plant's own signals by name (``agent2.theta``, ``agent2.u3``: :mod:`afsmc_blocks.engines.columns`) follow
+what is kept: a kept agent's plant states are named when the record keeps states, its inputs when it keeps
+``u``. The summary keeps no per-agent column; its statistics have units and descriptions as every column does.
+
 The compiled engines keep only what is asked for (:class:`RecordPlan`: column indices into the full
 output row and the state, and the summary computed in C at every sample); the other engines run in
 full and :func:`select` cuts their result down the same way, so that every engine gives the same
