@@ -8,7 +8,8 @@ Run from the repository root (the numbers of docs/performance.md, section "What 
 For the paper's quadrotor network (3 agents, 15 s), the RIP network (3 agents, 15 s) and quadrotor swarms of 30
 and 100 agents (every signal kept) and of 1000 agents (the summary kept, the default beyond 100), all at the
 scenarios' own output step and on the flat engine, in one process: the wall seconds of the simulation, of naming
-and describing its columns (``describe_result``, which every run of a network does inside ``simulate``), of
+and describing its columns (``describe_result``, which every run of a network does inside ``simulate``,
+and the first read of ``column_info``, which makes the descriptions), of
 ``trajectories.csv``, of the plots of ``x^1`` and ``E(t)`` (``report.plot_network``, the plots a run wrote
 before), and of ``columns.json``, ``network.png`` and the figures (``run_files.write_run_files``). Best of three
 for each step; the load average before and after.
@@ -37,12 +38,18 @@ def _best(step, *args, repeat=3, **kwargs):
     return min(times), value
 
 
+def _described(network, result) -> dict:
+    """Name the plant's signals and make every column's unit and description (made when first read)."""
+    from afsmc_blocks.engines.columns import describe_result
+
+    return describe_result(network, result).column_info
+
+
 def measure() -> dict:
     import matplotlib
 
     matplotlib.use("Agg")
     from afsmc_blocks import simulate
-    from afsmc_blocks.engines.columns import describe_result
     from afsmc_blocks.engines.record import Record
     from afsmc_blocks.report import plot_network
     from afsmc_blocks.run_files import write_run_files
@@ -58,7 +65,7 @@ def measure() -> dict:
                        dt=scenario.dt)
         simulate(network, 0.01, **options)  # compiled and cached before timing
         run_s, result = _best(simulate, network, scenario.horizon, repeat=1, **options)
-        describe_s, _ = _best(describe_result, network, result)
+        describe_s, _ = _best(_described, network, result)
         with tempfile.TemporaryDirectory() as folder:
             csv_s, _ = _best(result.to_csv, Path(folder) / "trajectories.csv")
             plots_s, _ = _best(plot_network, network, result, folder)

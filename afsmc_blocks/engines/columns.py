@@ -23,6 +23,7 @@ The physical meaning of the reference is :meth:`Plant.rest_state <afsmc_blocks.p
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 from collections.abc import Mapping
@@ -65,10 +66,17 @@ _SUMMARY_MEANING = {
 
 def _spelled(plant: Plant, exponents: Mapping[str, int]) -> str:
     """The plant's own spelling of a unit when it uses one (``N.m``), else the canonical string."""
-    for text in plant.header.units.values():
-        if parse_unit(text) == dict(exponents):
-            return text
-    return format_unit(exponents)
+    canonical = format_unit(exponents)
+    return _spellings(tuple(plant.header.units.values())).get(canonical, canonical)
+
+
+@functools.lru_cache(maxsize=64)
+def _spellings(units: tuple) -> dict[str, str]:
+    """Canonical unit string -> the first of ``units`` that spells it."""
+    spellings: dict[str, str] = {}
+    for text in units:
+        spellings.setdefault(format_unit(parse_unit(text)), text)
+    return spellings
 
 
 def _unit(plant: Plant, name: str) -> dict[str, int] | None:
@@ -270,11 +278,11 @@ def describe_result(network: Network, result: SimulationResult) -> SimulationRes
     Returns
     -------
     SimulationResult
-        ``result``, with :attr:`~afsmc_blocks.engines.result.SimulationResult.physical` and
-        :attr:`~afsmc_blocks.engines.result.SimulationResult.column_info` set.
+        ``result``, with :attr:`~afsmc_blocks.engines.result.SimulationResult.physical` set and
+        :attr:`~afsmc_blocks.engines.result.SimulationResult.column_info` made when first read.
     """
     physical = physical_columns(network, result)
-    result.describe(physical, column_info(network, result, physical))
+    result.describe(physical, functools.partial(column_info, network, result, physical))
     return result
 
 

@@ -54,8 +54,6 @@ class SimulationResult:
         The plant's own signals of each kept agent by the names of its definition (``agent2.theta``,
         ``agent2.u3``), each the label of the state or output it is (``plant2_theta``, ``agent2_u[0]``);
         set by :meth:`describe` (:mod:`afsmc_blocks.columns` for a network's run).
-    column_info : dict name -> {"unit": str or None, "description": str}
-        The unit and meaning of every column of :attr:`columns` (empty until :meth:`describe`).
     """
 
     t: np.ndarray
@@ -75,8 +73,8 @@ class SimulationResult:
     terminated: bool = False
     termination: str = ""
     physical: dict = field(default_factory=dict, repr=False)
-    column_info: dict = field(default_factory=dict, repr=False)
     _index: dict = field(default_factory=dict, repr=False)
+    _column_info: object = field(default=None, repr=False)
 
     def __post_init__(self):
         for k, label in enumerate(self.output_labels):
@@ -87,20 +85,21 @@ class SimulationResult:
         for name, label in self.physical.items():
             self._index[name] = self._index[label]
 
-    def describe(self, physical: dict, column_info: dict) -> None:
+    def describe(self, physical: dict, column_info) -> None:
         """Name the plant's own signals and give every column its unit and meaning (in place).
 
         Parameters
         ----------
         physical : dict name -> label
             Names of the plant's states and inputs (``agent2.theta``) and the state or output label each one is.
-        column_info : dict name -> {"unit": str or None, "description": str}
-            For every column of :attr:`columns` (after ``physical`` is applied).
+        column_info : callable
+            ``column_info() -> {name: {"unit": str or None, "description": str}}`` for every column of
+            :attr:`columns` (after ``physical`` is applied); called when :attr:`column_info` is first read.
 
         Raises
         ------
         KeyError
-            If ``physical`` names a label the result does not have, or ``column_info`` misses a column.
+            If ``physical`` names a label the result does not have.
         """
         unknown = [label for label in physical.values() if label not in self._index]
         if unknown:
@@ -108,10 +107,25 @@ class SimulationResult:
         self.physical = dict(physical)
         for name, label in self.physical.items():
             self._index[name] = self._index[label]
-        missing = [name for name in self.columns if name not in column_info]
-        if missing:
-            raise KeyError(f"no unit and description for the column {missing[0]!r}")
-        self.column_info = {name: dict(column_info[name]) for name in self.columns}
+        self._column_info = column_info
+
+    @property
+    def column_info(self) -> dict:
+        """The unit and meaning of every column of :attr:`columns`: ``{name: {"unit": str or None, "description":
+        str}}`` (empty for a result that was not described, e.g. of a bare diagram).
+
+        Raises
+        ------
+        KeyError
+            If the description misses a column.
+        """
+        if callable(self._column_info):
+            info = self._column_info()
+            missing = [name for name in self.columns if name not in info]
+            if missing:
+                raise KeyError(f"no unit and description for the column {missing[0]!r}")
+            self._column_info = {name: dict(info[name]) for name in self.columns}
+        return self._column_info or {}
 
     def __getitem__(self, name: str) -> np.ndarray:
         """One signal or state by name (``agent1.x1[0]``, ``agent1_x1[0]``, a state label, or a plant signal
