@@ -17,8 +17,11 @@ from afsmc_blocks.run import channel_names, run_scenario
 from afsmc_blocks.scenario import load_scenario, packaged_diagrams
 from afsmc_blocks.units import combine, parse_unit
 
-#: Every packaged scenario that runs (the sweep files describe sweeps, not runs).
-SCENARIOS = sorted(p.stem for p in packaged_diagrams().glob("*.toml") if not p.stem.startswith("sweep_"))
+#: Every packaged scenario that runs (the sweep files describe sweeps, not runs); the quadrotor_paper variants (same
+#: plant, other settings) run in the full suite.
+SCENARIOS = [pytest.param(name, marks=pytest.mark.slow) if name.startswith("quadrotor_") and name not in (
+    "quadrotor_paper", "quadrotor_swarm") else name
+    for name in sorted(p.stem for p in packaged_diagrams().glob("*.toml") if not p.stem.startswith("sweep_"))]
 
 
 @pytest.mark.parametrize("name", PLANT_NAMES)
