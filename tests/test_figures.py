@@ -121,3 +121,20 @@ def test_a_summary_record_draws_the_statistics(tmp_path):
     assert [p.ylabel for p in panels] == ["x1[0] [m]", "x1[1] [m]", "max |u| [N.m]", "max |s| [m/s3]", "E(t) [m]"]
     np.testing.assert_array_equal(panels[0].band[1], result["x1_max[0]"])
     assert panels[-1].log
+
+
+def test_a_plant_without_descriptions_or_positions_shows_x1_against_the_reference():
+    from dataclasses import replace
+
+    from afsmc_blocks import AgentSpec, build_network, graph
+    from afsmc_blocks.plants import derive, rip
+
+    plain = derive(replace(rip().definition, name="rip_plain", descriptions={}, positions=(), groups={}))
+    network = build_network(graph.chain(2), [AgentSpec(plain, {"q1": 0.1}), AgentSpec(plain, {"q1": -0.1})],
+                            reference=[0.2], delay=0.5)
+    result = simulate(network, 0.05, engine="flat", backend="numpy", output_step=0.05)
+    (outputs,) = [p for p in run_panels(network, result) if p.figure == "outputs"]
+    assert outputs.ylabel == "x1 [rad]" and outputs.reference == 0.2
+    np.testing.assert_array_equal(outputs.agents[2], result["agent2.x1[0]"])
+    assert result.column_info["agent2.q1"] == {"unit": "rad", "description": "agent 2: state q1"}
+    assert result.column_info["agent2.u"] == {"unit": "rad/s2", "description": "agent 2: input u"}
