@@ -79,6 +79,7 @@ def test_divergence_exits_3_and_records_it(tmp_path, capsys):
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["diverged"] is True and "diverged" in doc["error"]
     assert not (out / "trajectories.csv").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "network.png"]  # the network, not its run
 
 
 @pytest.mark.slow
