@@ -1,21 +1,27 @@
 """Run one scenario: build, simulate, measure, and write the run folder.
 
-The run folder holds ``trajectories.csv`` (``t`` and one column per signal,
-``agent<i>.<signal>[k]``), ``metrics.json`` (the contract below), ``scenario.toml`` (the scenario
-after the overrides: ``afsmc run FOLDER/scenario.toml`` makes the same run again), and the plots
+The run folder holds ``trajectories.csv`` (``t``, the plant's own signals of every kept agent by their names,
+``agent<i>.<state>`` and ``agent<i>.<input>``, then one column per controller signal, ``agent<i>.<signal>[k]``,
+and the other states), ``columns.json`` (the unit and description of every column,
+:mod:`afsmc_blocks.engines.columns`), ``metrics.json`` (the contract below), ``scenario.toml`` (the scenario
+after the overrides: ``afsmc run FOLDER/scenario.toml`` makes the same run again), the picture of the
+network ``network.png`` (:mod:`afsmc_blocks.network_picture`), the figures ``summary.png``,
+``outputs.png``, ``inputs.png``, ``sliding.png`` and one per group of plant states such as
+``attitude.png`` (:mod:`afsmc_blocks.figures`), and the plots of ``x^1`` and ``E(t)``,
 ``consensus.png`` and ``sync_error.png``. The folder is written as one transaction
 (:mod:`afsmc_blocks.output_folder`): a previous run in it is replaced whole, or not at all.
 
 What a folder holds, by ``status``:
 
 * ``"complete"``: everything above.
-* ``"diverged"``: the trajectories up to the last finite sample before the blow-up, the plots with the
+* ``"diverged"``: the trajectories up to the last finite sample before the blow-up, the figures with the
   divergence time marked, and ``diverged_at``, ``agent`` and ``cause``; no metrics (``agents`` is
   empty, ``sync`` null).
 * ``"interrupted"`` (Ctrl-C or SIGTERM, written only when asked: ``keep_partial``, ``afsmc run
   --keep-partial``): the samples up to ``t_end`` and their metrics, which are those of a shorter run.
 
-The plots need two samples at least; a run stopped before its second sample has none.
+The figures need two samples at least; a run stopped before its second sample has only
+``network.png`` of them.
 
 ``metrics.json``::
 
@@ -82,12 +88,15 @@ from .accuracy import (
 )
 from .digits import DIGITS_NOTE
 from .engines import SimulationResult, resolve_backend, simulate
+from .engines.columns import COLUMNS_FILE, write_columns
 from .engines.memory import build_bytes, check_memory
 from .engines.record import Record
 from .errors import SimulationDivergedError
 from .network import Network
 from .output_folder import output_folder
+from .plants import get_plant
 from .report import format_metrics_table, plot_network, run_metrics
+from .run_files import write_run_files
 from .scenario import Scenario
 
 __all__ = ["RunOutcome", "run_scenario", "metrics_document", "provenance", "CHANNEL_KEYS", "STATUSES"]
@@ -98,7 +107,6 @@ STATUSES = ("complete", "interrupted", "diverged")
 #: Keys of every channel entry in ``metrics.json``.
 CHANNEL_KEYS = ("rise_time", "t10", "t90", "overshoot_pct", "undershoot_pct", "peak", "settling_time", "iae")
 
-_CHANNEL_NAMES = {"quadrotor": ("x", "y")}
 
 #: The first lines of a run folder's ``scenario.toml``.
 _SCENARIO_HEADER = ("# The scenario of this run, after its overrides (metrics.json: provenance).\n"
@@ -143,6 +151,12 @@ class RunOutcome:
     interrupted: bool = False
 
     @property
+    def columns(self) -> dict:
+        """The unit and description of every column of ``trajectories.csv``, by column name (empty when the run
+        diverged): :attr:`~afsmc_blocks.engines.result.SimulationResult.column_info`."""
+        return {} if self.result is None else self.result.column_info
+
+    @property
     def diverged(self) -> bool:
         """True when the simulation blew up."""
         return self.error is not None
@@ -185,8 +199,18 @@ class RunOutcome:
 
 
 def channel_names(scenario: Scenario):
-    """Readable channel names of the scenario's plant (``x``, ``y`` for the quadrotor)."""
-    return _CHANNEL_NAMES.get(scenario.plant)
+    """Names of the channels of the scenario's plant in tables: the positions of a multi-channel plant
+    (``x``, ``y`` for the quadrotor, whose ``x^1`` is exactly its position), None for one channel (the table
+    then has no channel column).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    """
+    header = get_plant(scenario.plant).header
+    if len(header.inputs) == 1:
+        return None
+    return header.positions or tuple(f"x1[{k}]" for k in range(len(header.inputs)))
 
 
 def _record_entry(record: Record | None) -> dict:
@@ -297,8 +321,9 @@ def run_scenario(scenario: Scenario, out_dir=None, *, progress: bool = False, en
     -------
     RunOutcome
         A diverged run is returned (``outcome.diverged``), not raised; its folder then holds the
-        trajectories up to the blow-up, the plots with its time marked and ``metrics.json`` with
-        ``"status": "diverged"``. An interrupted run is returned with ``outcome.interrupted``.
+        trajectories up to the blow-up, the figures with its time marked, ``network.png`` and
+        ``metrics.json`` with ``"status": "diverged"``. An interrupted run is returned with
+        ``outcome.interrupted``.
 
     Raises
     ------
@@ -364,11 +389,16 @@ def _write_folder(out: Path, outcome: RunOutcome, trajectory: SimulationResult |
         if scenario.data is not None:
             (folder / "scenario.toml").write_text(f"{_SCENARIO_HEADER}\n{tomli_w.dumps(scenario.data)}")
             names.append("scenario.toml")
+        title = f"{scenario.name} ({scenario.settings.variant})"
         if trajectory is not None:
             names.append(trajectory.to_csv(folder / "trajectories.csv").name)
-        if trajectory is not None and len(trajectory.t) > 1:  # a curve needs two samples
-            marker = outcome.error.time if outcome.diverged else None
-            names += [path.name for path in plot_network(
-                outcome.network, trajectory, folder, title=f"{scenario.name} ({scenario.settings.variant})",
-                channel_names=channel_names(scenario), marker_time=marker)]
+        curves = trajectory is not None and len(trajectory.t) > 1  # a curve needs two samples
+        marker = outcome.error.time if outcome.diverged else None
+        if curves:
+            names += [path.name for path in plot_network(outcome.network, trajectory, folder, title=title,
+                                                         channel_names=channel_names(scenario), marker_time=marker)]
+        elif trajectory is not None:
+            names.append(write_columns(trajectory, folder / COLUMNS_FILE).name)
+        names += [path.name for path in write_run_files(outcome.network, trajectory if curves else None, folder,
+                                                        title=title, marker_time=marker)]
     return [out / name for name in names]

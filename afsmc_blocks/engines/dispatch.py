@@ -21,6 +21,7 @@ import numpy as np
 from .. import defaults
 from ..errors import CompiledBackendError, SimulationDivergedError
 from ..network import Network
+from .columns import describe_result
 from .flat_adaptive import ADAPTIVE_METHODS
 from .grid import check_horizon
 from .kernel import compiler
@@ -419,10 +420,13 @@ def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk
     try:
         result = chosen.run(run, float(t_final), options)
     except SimulationDivergedError as exc:  # the trajectory up to the blow-up keeps what the run keeps
-        if cut and getattr(exc, "partial", None) is not None:
-            exc.partial = select(exc.partial, record, model.n_agents, model.reference)
+        if isinstance(model, Network) and getattr(exc, "partial", None) is not None:
+            partial = select(exc.partial, record, model.n_agents, model.reference) if cut else exc.partial
+            exc.partial = describe_result(model, partial)
         raise
-    return select(result, record, model.n_agents, model.reference) if cut else result
+    if not isinstance(model, Network):
+        return result
+    return describe_result(model, select(result, record, model.n_agents, model.reference) if cut else result)
 
 
 def simulate_flat(network: Network, t_final: float, **options) -> SimulationResult:
