@@ -288,7 +288,10 @@ def test_a_diverged_rerun_replaces_a_good_run_whole_and_shows_the_blow_up(tmp_pa
     assert main(["run", "rip_paper", "--out", str(out), *PRINTED_SIGN]) == EXIT_DIVERGED
     printed = capsys.readouterr()
     assert "DIVERGED at t = 0.0883194 s of 1 s" in printed.out and "wrote the trajectories up to it" in printed.out
-    assert set(_tree(out)) == {"metrics.json", "scenario.toml", "trajectories.csv", "consensus.png", "sync_error.png"}
+    written = set(_tree(out))
+    figures = written - {"metrics.json", "scenario.toml", "trajectories.csv", "columns.json", "network.png"}
+    assert {"metrics.json", "scenario.toml", "trajectories.csv", "columns.json", "network.png", "consensus.png",
+            "sync_error.png", "summary.png"} <= written and all(name.endswith(".png") for name in figures)
     assert _tree(out)["trajectories.csv"] != before["trajectories.csv"]
     doc = json.loads((out / "metrics.json").read_text())
     scenario = load_scenario("rip_paper", PRINTED_SIGN[1::2])
@@ -301,7 +304,8 @@ def test_a_diverged_rerun_replaces_a_good_run_whole_and_shows_the_blow_up(tmp_pa
     data = np.loadtxt(out / "trajectories.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(data[:, 0], error.partial.t)
     assert doc["t_end"] == error.partial.t[-1]
-    assert marks == [error.time] * (len(scenario.reference) + 1)  # every consensus panel and E(t)
+    # every consensus panel and E(t), and the panels of the figures: each curve's axes marked at the blow-up
+    assert len(marks) > len(scenario.reference) + 1 and set(marks) == {error.time}
 
 
 # ---------------------------------------------------------------- provenance
