@@ -234,6 +234,7 @@ def draw_panel(ax, panel: Panel, t: np.ndarray, leaders=(1,), marker_time: float
         ax.axvline(marker_time, color="C3", lw=1.0, ls=":", label=f"t = {marker_time:.4g} s")
     if panel.log:
         ax.set_yscale("log")
+        ax.yaxis.set_minor_formatter("")  # the decades only: "3 x 10^0" labels crowd the axis label out
     ax.set_title(panel.title, fontsize=9)
     ax.set_ylabel(panel.ylabel)
     ax.set_xlabel("t [s]")
@@ -244,23 +245,40 @@ def draw_panel(ax, panel: Panel, t: np.ndarray, leaders=(1,), marker_time: float
         ax.legend(loc="best", fontsize=7)
 
 
+#: The fixed layout of a figure, in inches: each panel's size, and the room for tick labels, axis labels and titles
+#: around it (a layout engine that measures every text costs more than drawing the figure: 0.2 s per figure).
+_PANEL_W, _PANEL_H = 3.75, 1.95
+_LEFT, _RIGHT, _GAP_W = 0.9, 0.15, 0.95
+_TITLE, _BOTTOM, _GAP_H = 0.7, 0.5, 0.75
+_LEGEND_ROW = 0.22
+
+
 def _figure(plt, panels: list[Panel], t, leaders, marker_time, title: str, ncols: int):
     rows = -(-len(panels) // ncols)
-    fig, axes = plt.subplots(rows, ncols, figsize=(4.6 * ncols, 2.7 * rows + 0.4), squeeze=False,
-                             layout="constrained")
+    ncols = min(ncols, len(panels))
+    width = _LEFT + ncols * _PANEL_W + (ncols - 1) * _GAP_W + _RIGHT
+    fig = plt.figure(figsize=(width, 1.0))
+    axes = np.array(fig.subplots(rows, ncols, squeeze=False))
     for k, panel in enumerate(panels):
         draw_panel(axes.flat[k], panel, t, leaders, marker_time, legend=False)
         axes.flat[k].xaxis.set_tick_params(labelbottom=True)  # a panel without one below it shows its times
     for ax in axes.flat[len(panels):]:
         ax.set_visible(False)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    per_row = max(1, min(len(labels), 2 * ncols + 1))
+    legend = _LEGEND_ROW * -(-len(labels) // per_row) + 0.1 if handles else 0.0
+    top = _TITLE if title else 0.3
+    height = top + rows * _PANEL_H + (rows - 1) * _GAP_H + _BOTTOM + legend
+    fig.set_size_inches(width, height)
+    fig.subplots_adjust(left=_LEFT / width, right=1 - _RIGHT / width, top=1 - top / height,
+                        bottom=(_BOTTOM + legend) / height, wspace=_GAP_W / _PANEL_W, hspace=_GAP_H / _PANEL_H)
     if title:
-        fig.suptitle(title)
+        fig.suptitle(title, y=1 - 0.08 / height, va="top")
     # one legend for the figure, below the panels (it covers no curve, and costs no search for a place): the
     # entries of the first panel, which every per-agent panel shares; a statistic's panel is named by its title
-    handles, labels = axes.flat[0].get_legend_handles_labels()
     if handles:
-        fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 2 * ncols), fontsize=8,
-                   frameon=False)
+        fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 0.02 / height), ncols=per_row,
+                   fontsize=8, frameon=False)
     return fig
 
 
