@@ -211,9 +211,11 @@ def quantity_errors(network: Network, result: SimulationResult, companion: Simul
 
 
 def _sample_subset(result: SimulationResult, rows: np.ndarray) -> SimulationResult:
+    """Some samples of a run; its metric signals at every step (what its metrics are computed on) stay whole."""
     return SimulationResult(t=result.t[rows], outputs=result.outputs[rows], states=result.states[rows],
                             output_labels=result.output_labels, state_labels=result.state_labels, step=result.step,
-                            method=result.method, engine=result.engine, backend=result.backend)
+                            method=result.method, engine=result.engine, backend=result.backend,
+                            every_step=result.every_step)
 
 
 def _difference(value, other, factor: float) -> float | None:
@@ -355,6 +357,8 @@ def _run_companion(network: Network, run: SimulationResult, settings: Integratio
     the two share every sample time.
     """
     spacing = float(run.t[1] - run.t[0]) if len(run.t) > 1 else None
+    if spacing is not None and not np.allclose(np.diff(run.t), spacing, rtol=1e-9, atol=0):
+        spacing = None  # every step, and a shorter last one to the horizon: the companion samples every step too
     return simulate(network, float(run.t[-1]), engine="flat", output_step=spacing, record=record,
                     **settings.options())
 

@@ -16,8 +16,34 @@ from .signals import signal_label
 __all__ = ["network_metrics", "run_metrics", "format_metrics_table", "plot_network", "pyplot_for_files"]
 
 
+def _trace(result: SimulationResult) -> SimulationResult:
+    """What the metrics are computed on: the metric signals at every integration step when the run kept them
+    (docs/theory.md §11), else the samples."""
+    return result.every_step if result.every_step is not None else result
+
+
+def _derivative(trace: SimulationResult, agent: int, channels: int) -> np.ndarray | None:
+    """``x2`` (the derivative of ``x1``) of an agent when the trace has it."""
+    labels = set(trace.output_labels)
+    if all(signal_label(agent, "x2", k) in labels for k in range(channels)):
+        return trace.agent_signal(agent, "x2")
+    return None
+
+
+def _step_metrics(trace: SimulationResult, agent: int, reference) -> list:
+    x1 = trace.agent_signal(agent, "x1")
+    dx1 = _derivative(trace, agent, len(reference))
+    return [None if x1[0, k] == reference[k] else
+            step_metrics(trace.t, x1[:, k], reference[k], dy=None if dx1 is None else dx1[:, k])
+            for k in range(len(reference))]
+
+
 def network_metrics(network: Network, result: SimulationResult) -> dict:
     """Step metrics of every agent and channel of ``x^1`` and the synchronisation metrics.
+
+    They are computed on the integrator's own steps (:attr:`SimulationResult.every_step`, with ``x2`` as the
+    derivative of ``x1`` for the Hermite interpolant between them), so they do not depend on the output step;
+    on the samples when the run kept no such trace (docs/theory.md §11).
 
     Parameters
     ----------
@@ -33,12 +59,12 @@ def network_metrics(network: Network, result: SimulationResult) -> dict:
         initial value equals the reference gets ``None``.
     """
     ref = network.reference
-    x1 = np.stack([result.agent_signal(i, "x1") for i in range(1, network.n_agents + 1)])
-    agents = {}
-    for i in range(1, network.n_agents + 1):
-        agents[i] = [None if x1[i - 1, 0, k] == ref[k] else step_metrics(result.t, x1[i - 1, :, k], ref[k])
-                     for k in range(x1.shape[2])]
-    return {"agents": agents, "sync": sync_metrics(result.t, x1, ref)}
+    trace = _trace(result)
+    agents = range(1, network.n_agents + 1)
+    x1 = np.stack([trace.agent_signal(i, "x1") for i in agents])
+    derivatives = [_derivative(trace, i, len(ref)) for i in agents]
+    x2 = None if any(d is None for d in derivatives) else np.stack(derivatives)
+    return {"agents": {i: _step_metrics(trace, i, ref) for i in agents}, "sync": sync_metrics(trace.t, x1, ref, x2=x2)}
 
 
 # the table's columns: header, metric, the format without an error estimate
@@ -55,17 +81,25 @@ def _kept_x1(network: Network, result: SimulationResult) -> list[int]:
 
 
 def _summary_sync(result: SimulationResult, reference, tol: float = 1e-2) -> SyncMetrics:
-    """The synchronisation metrics from the summary columns (``sync_error``, ``tracking_error``)."""
+    """The synchronisation metrics from the summary columns (``sync_error``, ``tracking_error``, and with the slope
+    ``sync_error_sq_rate`` of ``E^2`` the ISE of its Hermite cubic, as :func:`~afsmc_blocks.metrics.sync_metrics`
+    makes it from ``x2``)."""
     error, tracking = result["sync_error"], result["tracking_error"]
     e2 = error**2
-    return SyncMetrics(error=error, ise=float(np.sum((e2[1:] + e2[:-1]) * np.diff(result.t)) / 2),
+    h = np.diff(result.t)
+    ise = float(np.sum((e2[1:] + e2[:-1]) * h) / 2)
+    if "sync_error_sq_rate" in result.output_labels:
+        rate = result["sync_error_sq_rate"]
+        ise += float(np.sum(h * h * (rate[:-1] - rate[1:])) / 12)
+    return SyncMetrics(error=error, ise=ise,
                        final_error=float(error[-1]), final_tracking=float(tracking[-1]),
                        holds=bool(error[-1] < tol and tracking[-1] < tol))
 
 
 def run_metrics(network: Network, result: SimulationResult) -> dict:
     """:func:`network_metrics` of what a run kept: step metrics of the agents whose ``x1`` it kept, and the
-    synchronisation metrics from ``x1`` of every agent or, without it, from the summary (else None).
+    synchronisation metrics from ``x1`` of every agent or, without it, from the summary (else None); on the
+    integrator's own steps, like :func:`network_metrics`.
 
     Parameters
     ----------
@@ -78,15 +112,13 @@ def run_metrics(network: Network, result: SimulationResult) -> dict:
     dict
         ``{"agents": {i: [StepMetrics per channel]}, "sync": SyncMetrics or None}``.
     """
-    kept = _kept_x1(network, result)
+    trace = _trace(result)
+    kept = _kept_x1(network, trace)
     if len(kept) == network.n_agents:
         return network_metrics(network, result)
     ref = network.reference
-    agents = {}
-    for i in kept:
-        x1 = result.agent_signal(i, "x1")
-        agents[i] = [None if x1[0, k] == ref[k] else step_metrics(result.t, x1[:, k], ref[k]) for k in range(len(ref))]
-    sync = _summary_sync(result, ref) if "sync_error" in result.output_labels else None
+    agents = {i: _step_metrics(trace, i, ref) for i in kept}
+    sync = _summary_sync(trace, ref) if "sync_error" in trace.output_labels else None
     return {"agents": agents, "sync": sync}
 
 

@@ -51,6 +51,7 @@ import numpy as np
 from .controllers import ADAPTIVE_SIGNS, PHI_MODES, VARIANTS, AFSMCLaw, ControllerSettings, initial_controller_state
 from .defaults import DELAY, DT, HORIZON, OUTPUT_STEP, RECORD_ALL_AGENTS
 from .engines import METHODS, auto_engine, engine_names
+from .engines.grid import output_times
 from .engines.record import RECORD_WORDS, Record
 from .errors import AFSMCError, SingularPhiError
 from .fuzzy import gaussian_basis
@@ -485,6 +486,10 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     output_step = _number(source, "simulation.output_step", sim["output_step"], positive=True)
     if output_step < dt:
         raise _fail(source, "simulation.output_step", f"must be >= dt ({dt}), got {output_step}")
+    try:
+        output_times(horizon, output_step)  # the output grid is exactly 0, output_step, ..., horizon
+    except ValueError as exc:
+        raise _fail(source, "simulation.output_step", str(exc)) from None
     engine = _choice(source, "simulation.engine", sim["engine"], ENGINES)
     method = _choice(source, "simulation.method", sim["method"], METHODS)
     tolerances = {}

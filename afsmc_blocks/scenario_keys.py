@@ -89,7 +89,9 @@ MEANINGS: dict[str, str] = {
     "simulation.horizon": "Simulated time in seconds.",
     "simulation.dt": "Largest integration step in seconds; the fixed step used divides every delay. With an "
                      "adaptive method: the first step tried.",
-    "simulation.output_step": "Spacing of the recorded samples in seconds (at least ``dt``).",
+    "simulation.output_step": ("Spacing of the recorded samples in seconds (at least ``dt``; it divides the horizon): "
+                               "the samples are exactly 0, output_step, ..., horizon whatever the integration step. "
+                               "The metrics do not depend on it (they are computed on every step)."),
     "simulation.engine": "``auto`` (the flat engine for every network, in C when gcc is there; the block engine for "
                          "the implicit methods), ``blocks`` (the python-control diagram block by block, the "
                          "reference), ``flat`` (one vectorised right-hand side) or ``fmu`` (every agent co-simulated "

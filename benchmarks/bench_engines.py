@@ -328,7 +328,7 @@ def _compile_cold(network: Network) -> dict:
     compiled._GENERATED.clear()
     kernel_source._GENERATED.clear()
     start = time.perf_counter()
-    kernel = compiled.KernelNetwork(FlatNetwork(network, None), 1e-3, 1).kernel
+    kernel = compiled.KernelNetwork(FlatNetwork(network, None), 1e-3).kernel
     assert not kernel.cached
     return {"c_cold_setup_s": time.perf_counter() - start, "c_generate_s": kernel.generate_seconds,
             "c_gcc_s": kernel.compile_seconds, "c_kernel": kernel.digest}

@@ -18,7 +18,7 @@ from scipy.linalg import expm
 
 from afsmc_blocks import paper, simulate
 from afsmc_blocks.delay import exact_delay
-from afsmc_blocks.engines.events import hermite
+from afsmc_blocks.engines.grid import hermite
 from afsmc_blocks.engines.ring import DelayRing
 from afsmc_blocks.errors import SimulationDivergedError
 from afsmc_blocks.fmi import (

@@ -188,12 +188,69 @@ def test_response_that_never_moves_toward_the_reference():
 
 
 def test_already_settled_from_the_first_sample():
-    # |y~ - 1| <= band everywhere except the first sample -> settling = t[1]
+    # |y~ - 1| <= band everywhere except the first sample: the line from 0 to 1 over [t0, t1] enters the 2 % band
+    # at 98 % of the step
     t = np.linspace(0.0, 1.0, 11)
     y = np.ones_like(t)
     y[0] = 0.0
     m = step_metrics(t, y, 1.0)
-    assert m.settling_time == pytest.approx(t[1])
+    assert m.settling_time == pytest.approx(0.98 * t[1], rel=1e-12)
+
+
+# --------------------------------------------------------------------------- with the derivative (Hermite)
+
+COARSE = np.linspace(0.0, T_END, int(round(T_END / 0.05)) + 1)
+
+
+def test_the_hermite_metrics_are_of_fourth_order_where_the_linear_ones_are_of_second():
+    """y = 1 - exp(-t) on 0.05 s and 0.025 s grids: the crossings and settling from the Hermite cubic (with
+    y' = exp(-t)) are within its interpolation bound h^4 max|y^(4)| / 384 divided by the slope |y'| there (for
+    this y the two are equal: h^4 / 384); its IAE falls 16-fold when h halves; the line through the samples is
+    O(h^2) off (4-fold)."""
+    exact = {"t10": math.log(10 / 9), "t90": math.log(10), "settling_time": math.log(50),
+             "iae": 1 - math.exp(-T_END)}
+    errors = {}
+    for h, t in ((0.05, COARSE), (0.025, np.linspace(0.0, T_END, int(round(T_END / 0.025)) + 1))):
+        cubic = step_metrics(t, 1 - np.exp(-t), 1.0, dy=np.exp(-t))
+        line = step_metrics(t, 1 - np.exp(-t), 1.0)
+        errors[h] = {key: (abs(getattr(cubic, key) - value), abs(getattr(line, key) - value))
+                     for key, value in exact.items()}
+    for key in exact:
+        (cubic_coarse, line_coarse), (cubic_fine, line_fine) = errors[0.05][key], errors[0.025][key]
+        assert cubic_coarse < line_coarse / 100, (key, errors[0.05][key])
+        if key == "iae":
+            assert 14 < cubic_coarse / cubic_fine < 18, (key, cubic_coarse / cubic_fine)  # halve h: / 16
+            assert 3.5 < line_coarse / line_fine < 4.5, (key, line_coarse / line_fine)  # halve h: / 4
+        else:
+            for h, error in ((0.05, cubic_coarse), (0.025, cubic_fine)):
+                assert error <= h**4 / 384, (key, h, error)
+
+
+def test_the_hermite_peak_lies_between_the_samples():
+    """y = sin(t) sampled so that no sample is at pi/2: the peak of the cubic is 1 to O(h^4), the samples' is not."""
+    t = np.linspace(0.0, 3.0, 31) + 0.037
+    t[0] = 0.0
+    m = step_metrics(t, np.sin(t), 0.5, dy=np.cos(t))
+    assert m.peak == pytest.approx(1.0, abs=1e-6)
+    assert m.overshoot_pct == pytest.approx(100.0, abs=1e-4)
+    assert step_metrics(t, np.sin(t), 0.5).peak < 1.0 - 1e-4
+
+
+def test_the_hermite_iae_splits_at_a_sign_change():
+    """y - y_ref = cos(t) over [0, pi]: integral |cos| = 2, with the zero at pi/2 inside a step."""
+    t = np.linspace(0.0, math.pi, 40)
+    m = step_metrics(t, 1.0 + np.cos(t), 1.0, dy=-np.sin(t))
+    assert m.iae == pytest.approx(2.0, abs=1e-6)
+
+
+def test_the_hermite_sync_ise_integrates_the_cubic_of_e_squared():
+    """Two agents, x1 differing by exp(-t): E^2 = exp(-2t), ISE = (1 - exp(-2T)) / 2 on a 0.05 s grid."""
+    t = COARSE
+    x1 = np.stack([np.zeros_like(t), np.exp(-t)])[:, :, None]
+    x2 = np.stack([np.zeros_like(t), -np.exp(-t)])[:, :, None]
+    exact = (1 - math.exp(-2 * T_END)) / 2
+    assert sync_metrics(t, x1, [0.0], x2=x2).ise == pytest.approx(exact, abs=1e-7)
+    assert abs(sync_metrics(t, x1, [0.0]).ise - exact) > 1e-5
 
 
 # --------------------------------------------------------------------------- input validation

@@ -21,6 +21,8 @@ What a cut step means for the exact links is stated there and in docs/theory.md 
 
 from __future__ import annotations
 
+import re
+
 import control as ct
 import numpy as np
 
@@ -32,6 +34,7 @@ from .events import run_rk4_events
 from .grid import delay_steps, fixed_grid
 from .hybrid import DiagramEvents
 from .options import RunOptions, initial_vector
+from .record import every_step_columns
 from .result import SimulationResult
 from .ring import DelayRing
 from .rk4 import run_rk4
@@ -77,7 +80,9 @@ def run_blocks(system: ct.InterconnectedSystem, default_x0: np.ndarray, t_final:
                          "simulate() runs closed diagrams (connect or remove them)")
     ev = DiagramEvaluator(system)
     links = [(b, ev.slices[k][1]) for k, b in enumerate(ev.blocks) if isinstance(b, ExactDelay)]
-    grid = fixed_grid(t_final, options.dt, [b.delay for b, _ in links], options.output_step)
+    ev_events = DiagramEvents(ev, lambda t, xs: ev.evaluate(t, xs)[2])
+    grid = fixed_grid(t_final, options.dt, [b.delay for b, _ in links], options.output_step,
+                      exact_samples=bool(ev_events))
     delayed = [(b, inputs) for b, inputs in links if b.delay > 0]
     steps = delay_steps([b.delay for b, _ in delayed], grid.h)
     rings = [(DelayRing([m], [0], 1, b.ninputs), inputs) for (b, inputs), m in zip(delayed, steps)]
@@ -106,7 +111,7 @@ def run_blocks(system: ct.InterconnectedSystem, default_x0: np.ndarray, t_final:
 
         return read
 
-    events = DiagramEvents(ev, lambda t, xs: ev.evaluate(t, xs)[2])
+    events = ev_events
     check = lambda t, xs: _diverged(ev, roles, t, xs, checks)  # noqa: E731
     for (block, _), (ring, _) in zip(delayed, rings):
         block.attach(reader(ring))
@@ -117,12 +122,14 @@ def run_blocks(system: ct.InterconnectedSystem, default_x0: np.ndarray, t_final:
     try:
         with np.errstate(all="ignore"):
             x, passes = _initialise(ev, x, rings, consistent_start)
+            fine, fine_labels = every_step_columns(system.output_labels, _agents(system.output_labels))
             if events:
-                run, stop = run_rk4_events(ev.evaluate, clock, record, events, x, grid.h, grid.n_steps, grid.stride,
-                                           sample=ev.system_outputs, check=check, progress=options.progress)
+                run, stop = run_rk4_events(ev.evaluate, clock, record, events, x, grid.h, grid.n_steps,
+                                           grid.samples, sample=ev.system_outputs, check=check,
+                                           progress=options.progress, fine=fine if len(fine) else None)
             else:
-                run = run_rk4(stage, x, grid.h, grid.n_steps, grid.stride, sample=lambda aux: ev.system_outputs(*aux),
-                              check=check, progress=options.progress)
+                run = run_rk4(stage, x, grid.h, grid.n_steps, grid.samples, sample=lambda aux: ev.system_outputs(*aux),
+                              check=check, progress=options.progress, fine=fine if len(fine) else None)
     finally:
         events.engage(False)
         for block, _ in delayed:
@@ -130,8 +137,18 @@ def run_blocks(system: ct.InterconnectedSystem, default_x0: np.ndarray, t_final:
         for block in controllers:
             block.strict = False
     extra = {"terminated": True, "termination": stop.message} if stop is not None else {}
-    return run.result(system.output_labels, system.state_labels, grid.h, rhs_evaluations=run.evaluations + passes,
+    return run.result(system.output_labels, system.state_labels, grid.h, fine_labels if len(fine) else None,
+                      rhs_evaluations=run.evaluations + passes,
                       history_bytes=sum(ring.nbytes for ring, _ in rings), engine="blocks", **extra)
+
+
+def _agents(labels) -> list[int]:
+    """The agents of a diagram that has the outputs ``agent<i>_x1[k]`` (build_network's labels)."""
+    found = {int(m.group(1)) for label in labels if (m := _AGENT_X1.match(label))}
+    return sorted(found)
+
+
+_AGENT_X1 = re.compile(r"agent(\d+)_x1\[0\]$")
 
 
 def _initialise(ev: DiagramEvaluator, x: np.ndarray, rings, consistent_start: bool) -> tuple[np.ndarray, int]:

@@ -22,7 +22,7 @@ from .. import defaults
 from ..errors import CompiledBackendError
 from ..network import Network
 from .flat_adaptive import ADAPTIVE_METHODS
-from .grid import check_horizon
+from .grid import check_horizon, output_times
 from .kernel import compiler
 from .memory import check_memory, diagram_bytes
 from .options import RunOptions
@@ -324,7 +324,9 @@ def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk
         Initial state in the order of the diagram's ``state_labels`` (default: the network's; zeros
         for blocks of a bare diagram that record none).
     output_step : float, optional
-        Spacing of the stored samples (rounded to a multiple of the step; default: every step).
+        Spacing of the stored samples: they are exactly ``0, output_step, ..., t_final`` whatever the step (between
+        steps from the method's continuous extension, :mod:`~afsmc_blocks.engines.grid`); it must divide
+        ``t_final``. Default: every step, then ``t_final``.
     progress : bool, default False
         Show a tqdm progress bar.
     consistent_start : bool, optional
@@ -379,6 +381,8 @@ def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk
     dt = defaults.DT if dt is None else dt
     check_horizon(t_final, dt)
     _options(method, rtol, atol, max_step, output_step)
+    if output_step is not None:
+        output_times(t_final, output_step)  # the output grid is exactly 0, output_step, ..., t_final
     if engine == "auto":
         engine = auto_engine(model, method)
     chosen = _resolve(model, engine, backend, method)

@@ -1,5 +1,11 @@
 """The chunked loop every engine runs in: progress bar, Ctrl-C, and the samples it collected.
 
+The samples (:class:`Samples`) are on the output grid of :func:`~afsmc_blocks.engines.grid.output_times`,
+exactly ``0, output_step, ..., horizon`` whatever step the integration took (the fixed-step engines make
+the samples between their steps from the method's continuous extension,
+:func:`~afsmc_blocks.engines.grid.resample`); beside them, the metric signals at every integration step
+(:attr:`Samples.every_step`), on which the metrics are computed.
+
 An engine advances its integration in chunks (:func:`drive`); between chunks the progress bar
 moves, and Ctrl-C stops the run with the finished samples kept (``result.interrupted``). The
 compiled engines size their chunks to a wall time (:func:`chunk_planner`) so that a C call never
@@ -96,6 +102,10 @@ class Samples:
         True if Ctrl-C stopped the run.
     evaluations : int
         Right-hand-side evaluations made.
+    every_step_t, every_step : ndarray or None
+        The times of every integration step below the horizon and the horizon, and the metric signals there
+        (``x1`` and ``x2`` of the agents whose metrics are computed, the summary's ``sync_error`` and
+        ``tracking_error``); None when the engine keeps none.
     """
 
     times: list
@@ -103,9 +113,11 @@ class Samples:
     states: list
     interrupted: bool
     evaluations: int
+    every_step_t: np.ndarray | None = None
+    every_step: np.ndarray | None = None
 
     def result(self, output_labels: Sequence[str], state_labels: Sequence[str], step: float,
-               **extra) -> SimulationResult:
+               every_step_labels: Sequence[str] | None = None, **extra) -> SimulationResult:
         """The samples as a :class:`SimulationResult`.
 
         Parameters
@@ -114,11 +126,19 @@ class Samples:
             The names of the columns.
         step : float
             The step used.
+        every_step_labels : sequence of str, optional
+            The names of the columns of :attr:`every_step` (None: no metric signals are kept).
         **extra
             Further fields of :class:`SimulationResult` (``steps`` defaults to a quarter of the
             evaluations: RK4 makes four a step).
         """
         extra.setdefault("steps", self.evaluations // 4)
+        if every_step_labels is not None and self.every_step_t is not None and len(self.every_step_t):
+            values = np.asarray(self.every_step).reshape(len(self.every_step_t), len(every_step_labels))
+            extra["every_step"] = SimulationResult(
+                t=np.asarray(self.every_step_t, dtype=float), outputs=values,
+                states=np.zeros((len(values), 0)), output_labels=list(every_step_labels), state_labels=[], step=step,
+                interrupted=self.interrupted, engine=extra.get("engine", "blocks"))
         return SimulationResult(t=np.asarray(self.times), outputs=np.asarray(self.outputs),
                                 states=np.asarray(self.states), output_labels=list(output_labels),
                                 state_labels=list(state_labels), step=step, interrupted=self.interrupted, **extra)

@@ -34,41 +34,18 @@ import numpy as np
 
 from ..errors import SimulationDivergedError
 from .driver import Position, Samples, drive
+from .grid import SamplePlan, hermite
 from .hybrid import DiagramEvents, Termination
 
-__all__ = ["run_rk4_events", "hermite", "EVENT_TOLERANCE"]
+__all__ = ["run_rk4_events", "EVENT_TOLERANCE"]
 
 #: How precisely a state event is located, in seconds (relative to ``max(1, |t|)``).
 EVENT_TOLERANCE = 1e-12
 
 
-def hermite(xa: np.ndarray, fa: np.ndarray, xb: np.ndarray, fb: np.ndarray, h: float, theta: float) -> np.ndarray:
-    """The cubic Hermite interpolant of a step at the fraction ``theta``: through ``xa``, ``xb`` with slopes ``fa``,
-    ``fb`` (the dense output of docs/theory.md §10).
-
-    Parameters
-    ----------
-    xa, fa, xb, fb : ndarray
-        States and derivatives at both ends.
-    h : float
-        Step length.
-    theta : float
-        Position in the step, 0 to 1.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> float(hermite(np.array([0.0]), np.array([0.0]), np.array([1.0]), np.array([2.0]), 1.0, 0.5)[0])
-    0.25
-    """
-    t2, t3 = theta * theta, theta * theta * theta
-    return ((2 * t3 - 3 * t2 + 1) * xa + (t3 - 2 * t2 + theta) * h * fa + (-2 * t3 + 3 * t2) * xb
-            + (t3 - t2) * h * fb)
-
-
 def run_rk4_events(evaluate: Callable, clock: dict, record: Callable, events: DiagramEvents, x: np.ndarray,
-                   h: float, n_steps: int, stride: int, *, sample: Callable, check: Callable,
-                   progress: bool = False) -> tuple[Samples, Termination | None]:
+                   h: float, n_steps: int, plan: SamplePlan, *, sample: Callable, check: Callable,
+                   progress: bool = False, fine: np.ndarray | None = None) -> tuple[Samples, Termination | None]:
     """Integrate ``n_steps`` grid steps of ``h`` with events (see the module documentation).
 
     Parameters
@@ -89,20 +66,26 @@ def run_rk4_events(evaluate: Callable, clock: dict, record: Callable, events: Di
         The grid step.
     n_steps : int
         Number of grid steps.
-    stride : int
-        A sample every ``stride`` grid steps (after the events there), and one at the end.
+    plan : SamplePlan
+        The output grid, every sample on a grid step (:func:`~afsmc_blocks.engines.grid.fixed_grid` with
+        ``exact_samples``: steps cut by events are not interpolated across); a sample is taken there after the
+        events, and one at the end.
     sample : callable
         ``sample(y, u_all) -> outputs`` of a stored sample.
     check : callable
         ``check(t, x)`` after every step or piece; raises when the run diverged.
     progress : bool, default False
         Show a tqdm progress bar.
+    fine : ndarray of int, optional
+        Columns of ``sample(y, u_all)`` kept at every grid step (the metric signals).
 
     Returns
     -------
     samples, termination : Samples, Termination or None
     """
     times, outs, states = [], [], []
+    every_t, every = [], []
+    wanted = set(plan.steps.tolist())
     count = [0]
     stop: list[Termination | None] = [None]
     tol_t = 1e-9 * h
@@ -237,10 +220,14 @@ def run_rk4_events(evaluate: Callable, clock: dict, record: Callable, events: Di
                 if changed:
                     f0, y0, u0 = at(n, 0, t0, x)
                     record(n, 0, u0)
-            if n % stride == 0:
+            row = sample(y0, u0) if n in wanted or fine is not None else None
+            if n in wanted:
                 times.append(t0)
-                outs.append(sample(y0, u0))
+                outs.append(row)
                 states.append(x.copy())
+            if fine is not None:
+                every_t.append(t0)
+                every.append(np.asarray(row)[fine])
             z0 = events.indicators(t0, x, u0)
             te = events.next_time()
             if te >= t1 - tol_t:
@@ -267,9 +254,16 @@ def run_rk4_events(evaluate: Callable, clock: dict, record: Callable, events: Di
         times.append(t)
         outs.append(sample(y, u))
         states.append(x.copy())
+        if fine is not None:
+            if every_t and every_t[-1] >= t:  # stopped at the start of a step: that row is this one
+                every_t.pop()
+                every.pop()
+            every_t.append(t)
+            every.append(np.asarray(outs[-1])[fine])
 
     def chunk(done: int) -> int:
         return n_steps if stop[0] is not None else 50
 
     _, interrupted = drive(advance, finish, n_steps, h, progress=progress, chunk=chunk)
-    return Samples(times, outs, states, interrupted, count[0]), stop[0]
+    return Samples(times, outs, states, interrupted, count[0], every_step_t=np.asarray(every_t),
+                   every_step=np.asarray(every)), stop[0]

@@ -27,9 +27,11 @@ and on ``t_final``, and are never longer than the shortest positive delay, so th
 asked for is already integrated. The history keeps the accepted points back to the longest
 two-level delay: its memory is set by the delays and the step, not by the horizon.
 
-**Samples** lie on the grid of ``output_step`` (default ``dt``). Each is the dense output of the
-step that contains it, with its outputs from one more evaluation at that
-time, so that outputs and states agree exactly as in the fixed-step run.
+**Samples** lie exactly on the output grid ``0, output_step, ..., horizon``
+(:func:`~afsmc_blocks.engines.grid.output_times`; without an output step every ``dt``, then the
+horizon). Each is the dense output of the step that contains it, with its outputs from one more
+evaluation at that time, so that outputs and states agree exactly as in the fixed-step run. The
+metric signals are kept at every accepted step besides (``result.every_step``).
 """
 
 from __future__ import annotations
@@ -46,7 +48,7 @@ from ..errors import SimulationDivergedError
 from ..network import Network
 from .driver import Samples, chunk_planner, drive
 from .flat_model import FlatNetwork
-from .grid import sample_grid
+from .grid import output_times
 from .kernel import LONG, P_DOUBLE, P_LONG, KernelNetwork
 from .memory import check_memory, run_bytes
 from .options import RunOptions, initial_vector
@@ -318,8 +320,8 @@ class AdaptiveRun:
                  max_step: float, sample_times: np.ndarray, plan: RecordPlan | None = None,
                  threads: int | None = None):
         pair = PAIRS[method]
-        t_final = float(sample_times[-1])
-        self.compiled = compiled = KernelNetwork(model, first_step, 1, plan=plan, threads=threads)
+        t_final = self.t_final = float(sample_times[-1])
+        self.compiled = compiled = KernelNetwork(model, first_step, plan=plan, threads=threads)
         plan = compiled.plan
         net, n, N, S = compiled.net, model.n, model.n_agents, model.n_states
         taps = _Taps.of(model.sender, model.receiver, model.delay, model.weight)
@@ -369,6 +371,7 @@ class AdaptiveRun:
         self.t_out = np.zeros(len(sample_times))
         self.y_out = np.zeros((len(sample_times), plan.n_outputs))
         self.x_out = np.zeros((len(sample_times), plan.n_states))
+        compiled.keep_every_step(max(64, len(sample_times)), times=True)
 
     def __del__(self):
         library = getattr(self, "library", None)
@@ -404,9 +407,19 @@ class AdaptiveRun:
 
     def advance(self, X: np.ndarray, t_stop: float) -> None:
         """Accepted steps from :attr:`t` until ``t >= t_stop`` or the horizon (``X`` updated in place)."""
-        self._check(self.library.afsmc_adaptive_run(ctypes.byref(self.compiled.net), ctypes.byref(self.ad),
-                                                    X.ctypes.data_as(P_DOUBLE), ctypes.c_double(t_stop),
-                                                    *self._buffers()), X)
+        while True:
+            self._check(self.library.afsmc_adaptive_run(ctypes.byref(self.compiled.net), ctypes.byref(self.ad),
+                                                        X.ctypes.data_as(P_DOUBLE), ctypes.c_double(t_stop),
+                                                        *self._buffers()), X)
+            if not self.compiled.every_step_full or self.t >= min(t_stop, self.t_final):
+                return
+            self.compiled.keep_every_step(2 * len(self.compiled.every_step), times=True)
+
+    @property
+    def every_step(self) -> tuple[np.ndarray, np.ndarray]:
+        """The times of the accepted steps (from 0) and the metric signals there."""
+        rows = int(self.compiled.progress[2])
+        return self.compiled.every_step_t[:rows].copy(), self.compiled.every_step[:rows].copy()
 
     @property
     def t(self) -> float:
@@ -451,9 +464,10 @@ def run_flat_adaptive(network: Network, t_final: float, options: RunOptions) -> 
     model.check_layout(network)
     X, _ = initial_vector(model.n_states, model.initial_state, options)
     first_step, method = float(options.dt), options.method
-    times = sample_grid(t_final, options.output_step if options.output_step is not None else first_step)
+    times = output_times(t_final, options.output_step, first_step)
     plan = plan_record(model, options.record)
-    check_memory(run_bytes(model, plan, len(times), method=method), "this run")
+    every_step = (max(64, len(times)), 2 * model.n * model.n_agents + 2)
+    check_memory(run_bytes(model, plan, len(times), method=method, every_step=every_step), "this run")
     run = AdaptiveRun(model, method, rtol=defaults.RTOL if options.rtol is None else options.rtol,
                       atol=defaults.ATOL if options.atol is None else options.atol, first_step=first_step,
                       max_step=math.inf if options.max_step is None else options.max_step, sample_times=times,
@@ -478,7 +492,10 @@ def run_flat_adaptive(network: Network, t_final: float, options: RunOptions) -> 
                            position=Position())
     k = run.samples
     accepted, rejected, evaluations = run.counts
-    samples = Samples(run.t_out[:k], run.y_out[:k], run.x_out[:k], interrupted, evaluations)
+    every_t, every = run.every_step
+    samples = Samples(run.t_out[:k], run.y_out[:k], run.x_out[:k], interrupted, evaluations, every_step_t=every_t,
+                      every_step=every)
     return samples.result(plan.output_labels, plan.state_labels, run.t / max(accepted, 1),
+                          run.compiled.every_step_labels or None,
                           rhs_evaluations=evaluations, history_bytes=run.history_bytes, backend="c", method=method,
                           steps=accepted, rejected_steps=rejected, engine="flat")

@@ -73,7 +73,7 @@ AFSMC_KINDS
 
 /* The network, laid out by kernel.py (ctypes structure _Net there, field by field). */
 typedef struct {
-    long N, L, n, n_state, n_senders, ring_len, stride, ws;
+    long N, L, n, n_state, n_senders, ring_len, ws;
     double h;
     const long *kind, *z_off, *c_off, *out_off, *prm_off;  /* per agent (0-based row) */
     const long *order, *group_ptr;  /* agents in evaluation order; group g is order[group_ptr[g] .. group_ptr[g + 1]) */
@@ -97,6 +97,19 @@ typedef struct {
     double *row;
     long threads;  /* threads of the loops (1: none) */
     unsigned char *flag;  /* (max(N, L, taps)) the checks' flag of each item of a parallel loop */
+    /* fixed step: the steps whose outputs, kept states and their derivatives are stored (ascending; engines/grid.py
+     * makes the output grid from them), d_out the derivatives' rows (n_store, n_rec_state; NULL when every sample is
+     * a step, and nothing is interpolated) */
+    long n_store;
+    const long *store_steps;
+    double *d_out;
+    /* the metric signals kept at every step (engines/record.py): the outputs at fine_cols of the full row (in row,
+     * which is then full size), then with fine_summary the summary's sync_error and tracking_error (from scratch,
+     * 3n + 4 values) and d(E^2)/dt; f_out (steps + 1, n_fine + 3 fine_summary), progress[2] its rows; NULL: none */
+    long n_fine, fine_summary, f_cap;
+    const long *fine_cols;
+    double *f_out, *scratch;
+    double *f_t;  /* the time of each metric row (the adaptive methods' accepted steps; NULL: the fixed steps) */
 } Net;
 
 enum { OK = 0, NONFINITE_SIGNALS = 1, SINGULAR_PHI = 2, BAD_STATE = 3 };
@@ -303,6 +316,50 @@ static void store(const Net *net, const double *X, double *y, double *x) {
     }
 }
 
+/* The metric signals of the last evaluation into the next row of f_out (progress[2] counts them). */
+static void store_fine(Net *net, double t, long *progress) {
+    if (net->f_out == 0 || progress[2] >= net->f_cap) return;
+    if (net->f_t) net->f_t[progress[2]] = t;
+    double *out = net->f_out + progress[2] * (net->n_fine + 3 * net->fine_summary);
+    if (net->n_fine > 0) {
+        sample(net, net->row);
+        for (long k = 0; k < net->n_fine; k++) out[k] = net->row[net->fine_cols[k]];
+    }
+    if (net->fine_summary) {
+        const long n = net->n;
+        summarise(net, net->scratch);
+        out[net->n_fine] = net->scratch[3 * n];
+        out[net->n_fine + 1] = net->scratch[3 * n + 1];
+        double rate = 0.0;  /* d(E^2)/dt = 2 sum_{i > 1} (x1_i - x1_1) . (x2_i - x2_1) */
+        const double *first = net->work + net->w_x;
+        for (long i = 1; i < net->N; i++) {
+            const double *a = net->work + i * net->ws + net->w_x;
+            for (long k = 0; k < n; k++) rate += 2.0 * (a[k] - first[k]) * (a[n + k] - first[n + k]);
+        }
+        out[net->n_fine + 2] = rate;
+    }
+    progress[2]++;
+}
+
+/* At stage 0 of `step` (state x, derivative dx): the stored step when it is the next of store_steps, the metric
+ * signals at every step. */
+static void keep_step(Net *net, long step, double t, const double *x, const double *dx, double *t_out, double *y_out,
+                      long n_out, double *x_out, long *progress) {
+    long r = progress[1];
+    if (r < net->n_store && net->store_steps[r] == step) {
+        t_out[r] = t;
+        store(net, x, y_out + r * n_out, x_out + r * net->n_rec_state);
+        double *d = net->d_out ? net->d_out + r * net->n_rec_state : 0;  /* NULL: every sample is a step */
+        if (d && net->rec_state == 0) {
+            for (long k = 0; k < net->n_state; k++) d[k] = dx[k];
+        } else if (d) {
+            for (long k = 0; k < net->n_rec_state; k++) d[k] = dx[net->rec_state[k]];
+        }
+        progress[1] = r + 1;
+    }
+    store_fine(net, t, progress);
+}
+
 /* a non-finite state or a plant outside its domain (the caller finds which, as numpy does) */
 static int diverged(const Net *net, const double *X) {
     int bad = 0;
@@ -328,7 +385,7 @@ int afsmc_flat_start(Net *net, const double *X, double *info) {
 }
 
 /* One RK4 step's stages (afsmc_rk4.h): what each link delivers at the stage, the evaluation, the ring
- * record, and at stage 0 of every stride-th step the sample. */
+ * record, and at stage 0 what the step keeps (keep_step). */
 typedef struct {
     Net *net;
     long step;
@@ -344,19 +401,14 @@ static int step_stage(void *context, int stage, double tau, const double *x, dou
     deliver(net, c->step, stage, 0);
     if ((code = evaluate(net, c->t + tau, x, dx, c->info)) != OK) return code;
     record(net, c->step, stage);
-    if (stage == 0 && c->step % net->stride == 0) {
-        long r = c->progress[1];
-        c->t_out[r] = c->t;
-        store(net, x, c->y_out + r * c->n_out, c->x_out + r * net->n_rec_state);
-        c->progress[1] = r + 1;
-    }
+    if (stage == 0) keep_step(net, c->step, c->t, x, dx, c->t_out, c->y_out, c->n_out, c->x_out, c->progress);
     return OK;
 }
 
-/* Steps n0 .. n1 - 1 of RK4 from X (updated in place). A sample (t, outputs, state) is written at
- * every step n with n % stride == 0, and after the last step when `final` is set; progress[0] is
- * the step reached and progress[1] the number of samples written, kept up to date so that the
- * caller can stop between calls without losing finished work. */
+/* Steps n0 .. n1 - 1 of RK4 from X (updated in place). A stored step (t, outputs, state, derivative) is
+ * written at every step of store_steps, including the end of the last step when `final` is set, and the metric
+ * signals at every step; progress[0] is the step reached, progress[1] the stored steps and progress[2] the
+ * metric rows written, kept up to date so that the caller can stop between calls without losing finished work. */
 int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, double *t_out, double *y_out, long n_out,
                    double *x_out, long *progress, double *info) {
     const long S = net->n_state;
@@ -382,10 +434,7 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
         double t = (double)n1 * h;
         deliver(net, n1, 0, 0);
         if ((code = evaluate(net, t, X, net->k1, info)) != OK) return code;
-        long r = progress[1];
-        t_out[r] = t;
-        store(net, X, y_out + r * n_out, x_out + r * net->n_rec_state);
-        progress[1] = r + 1;
+        keep_step(net, n1, t, X, net->k1, t_out, y_out, n_out, x_out, progress);
     }
     return OK;
 }
@@ -626,21 +675,23 @@ int afsmc_adaptive_start(Net *net, Adaptive *ad, const double *X, double *t_out,
     for (long i = 0; i < net->N; i++)
         for (long k = 0; k < size; k++) ad->p0[i * size + k] = net->work[i * net->ws + net->w_packet + k];
     ad->t = 0.0;
+    store_fine(net, 0.0, progress);
     write_sample(net, ad, 0.0, X, t_out, y_out, n_out, x_out, progress);
     point_links(net, ad);
     return OK;
 }
 
 /* Accepted steps from ad->t until t >= t_stop or the last breakpoint (t_final), X updated in place;
- * the samples passed on the way are written (progress[1] counts them). Where a run stops does not
- * change its steps: t_stop only says when to return. */
+ * the samples passed on the way are written (progress[1] counts them), and the metric signals at every accepted
+ * step (progress[2]; the call returns early when their rows are full, for the caller to make room). Where a run
+ * stops does not change its steps: t_stop only says when to return. */
 int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop, double *t_out, double *y_out,
                        long n_out, double *x_out, long *progress, double *info) {
     const long S = net->n_state, M = ad->stages;
     const double t_final = ad->bp[ad->n_bp - 1];
     double *restrict K = ad->K, *restrict xn = ad->xn;
     int code;
-    while (ad->t < t_stop && ad->t < t_final) {
+    while (ad->t < t_stop && ad->t < t_final && (net->f_out == 0 || progress[2] < net->f_cap)) {
         const double t = ad->t, eps = 1e-12 * (t > 1.0 ? t : 1.0), h_min = 1e-10 * (t > 1.0 ? t : 1.0);
         while (ad->bp_next < ad->n_bp && ad->bp[ad->bp_next] <= t + eps) ad->bp_next++;
         if (ad->bp_next >= ad->n_bp) break;  /* t_final reached (a step lands on it exactly) */
@@ -704,6 +755,7 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         const double t_new = lands ? bp : t + h;
         if (lands) ad->bp_next++;
         if ((code = ring_push(ad, t, t_new - t, X, K, net)) != OK) return code;
+        store_fine(net, t_new, progress);  /* the last stage's evaluation is at (t_new, xn): the pairs are FSAL */
         /* the samples in (t, t_new]: the dense output of the step, evaluated there */
         while (ad->sample_next < ad->n_samples && ad->t_samples[ad->sample_next] <= t_new + eps) {
             double ts = ad->t_samples[ad->sample_next];

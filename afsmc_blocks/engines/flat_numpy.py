@@ -15,6 +15,7 @@ from ..network import Network
 from .flat_model import FlatNetwork
 from .grid import delay_steps, fixed_grid
 from .options import RunOptions, initial_vector
+from .record import every_step_columns
 from .result import SimulationResult
 from .ring import DelayRing
 from .rk4 import run_rk4
@@ -74,7 +75,9 @@ def run_flat_numpy(network: Network, t_final: float, options: RunOptions) -> Sim
             ring.fill(start.packets[senders])
             if consistent_start:
                 model.rest(X, start.packets)
-        run = run_rk4(stage, X, grid.h, grid.n_steps, grid.stride, sample=model.sample, check=model.check,
-                      progress=options.progress)
-    return run.result(model.output_labels, model.state_labels, grid.h, rhs_evaluations=run.evaluations + passes,
+        fine, fine_labels = every_step_columns(model.output_labels, range(1, model.n_agents + 1))
+        run = run_rk4(stage, X, grid.h, grid.n_steps, grid.samples, sample=model.sample, check=model.check,
+                      progress=options.progress, fine=fine)
+    return run.result(model.output_labels, model.state_labels, grid.h, fine_labels,
+                      rhs_evaluations=run.evaluations + passes,
                       history_bytes=ring.nbytes, backend="numpy", engine="flat")

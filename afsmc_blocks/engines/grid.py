@@ -2,8 +2,30 @@
 
 The fixed-step engines integrate on a step ``h <= dt`` of which every link delay is a whole
 multiple (:func:`delay_step`); a link of delay ``T = m h`` then reads its history ``m`` steps back
-(:func:`delay_steps`, the one place a delay becomes a number of steps). The adaptive methods need
-no common step and sample on :func:`sample_grid`.
+(:func:`delay_steps`, the one place a delay becomes a number of steps).
+
+**The output grid** of every engine is exactly ``0, output_step, 2 output_step, ..., horizon``
+(:func:`output_times`: sample ``k`` at ``k * output_step``, the last one at the horizon itself),
+whatever step the integration takes; ``horizon / output_step`` must be a whole number (else
+:func:`output_times` refuses it and names the nearest valid output steps). Without an output step
+the samples are every integration step below the horizon, then the horizon.
+
+When a sample time is not a step of the fixed-step grid, the sample comes from the method's
+continuous extension (:class:`SamplePlan`, :func:`resample`), not from the nearest step:
+
+* the **states** from the cubic Hermite interpolant of the step that contains it, through the
+  states at both ends and their derivatives (the first RK4 stage of each step is ``f(t_n, x_n)``):
+  an error of order ``h^4``, the order of RK4 itself;
+* the **outputs** (``u``, ``s``, ``e``, what the links delivered, ...) from the cubic through their
+  values at four consecutive steps around the sample, chosen inside one smooth piece of the
+  trajectory: the kinks of an exact-delay network (sums of link delays, :func:`kink_steps`) lie on
+  the step grid, and a stencil that does not straddle one is again of order ``h^4``. The outputs
+  depend on the delayed packets between the ring's steps, so evaluating the network at the
+  interpolated state would need the senders' packets at off-grid past times; the cubic through
+  stored steps needs nothing but the steps, and is the same arithmetic for every engine.
+
+A sample time on a step (to ``1e-9`` of a step) takes that step's values as they are.
+The adaptive methods need no common step: they evaluate their dense output at :func:`output_times`.
 """
 
 from __future__ import annotations
@@ -17,7 +39,8 @@ import numpy as np
 
 from ..errors import DelayError
 
-__all__ = ["check_horizon", "delay_step", "delay_steps", "FixedGrid", "fixed_grid", "sample_grid"]
+__all__ = ["check_horizon", "delay_step", "delay_steps", "output_times", "kink_steps", "SamplePlan", "FixedGrid",
+           "fixed_grid", "resample", "step_trace", "hermite"]
 
 
 def check_horizon(t_final: float, dt: float) -> None:
@@ -112,6 +135,187 @@ def delay_steps(delays, h: float, names=None, step: str = "step") -> np.ndarray:
     return steps.astype(int)
 
 
+#: A sample time within this fraction of a step of a grid point is that grid point.
+ON_GRID = 1e-9
+#: Sums of up to this many link delays are the kinks an output stencil keeps clear of (each further delay
+#: smooths the kink by one derivative; a cubic needs four).
+KINK_DEPTH = 6
+
+
+def output_times(t_final: float, output_step: float | None, step: float | None = None) -> np.ndarray:
+    """The output grid: ``0, output_step, 2 output_step, ...`` and the horizon as the last sample.
+
+    Parameters
+    ----------
+    t_final : float
+        Horizon in seconds (``simulation.horizon``).
+    output_step : float or None
+        Seconds between samples (``simulation.output_step``); None: every ``step`` below the horizon, then the
+        horizon.
+    step : float, optional
+        The integration step (needed when ``output_step`` is None).
+
+    Raises
+    ------
+    ValueError
+        If ``t_final / output_step`` is not a whole number (to ``1e-9`` relative); the message names the nearest
+        output steps that divide the horizon.
+
+    Examples
+    --------
+    >>> output_times(1.0, 0.25).tolist()
+    [0.0, 0.25, 0.5, 0.75, 1.0]
+    >>> output_times(0.25, None, 0.1).tolist()
+    [0.0, 0.1, 0.2, 0.25]
+    """
+    t_final = float(t_final)
+    if output_step is None:
+        if step is None:
+            raise ValueError("output_times needs the integration step when there is no output step")
+        count = max(1, math.ceil(t_final / step - ON_GRID))
+        times = np.arange(count + 1) * float(step)
+    else:
+        ratio = t_final / float(output_step)
+        count = max(1, round(ratio))
+        if ratio < 1 - ON_GRID:
+            raise ValueError(f"output_step {output_step:g} s (simulation.output_step) is longer than the horizon "
+                             f"{t_final:g} s (simulation.horizon); choose at most the horizon, and one that divides it")
+        if abs(ratio - count) > ON_GRID * max(1.0, ratio):
+            low, high = max(1, math.floor(ratio)), math.ceil(ratio)
+            raise ValueError(
+                f"output_step {output_step:g} s (simulation.output_step) does not divide the horizon {t_final:g} s "
+                f"(simulation.horizon) into whole samples ({ratio:.6g} of them); the nearest output steps that do are "
+                f"{t_final / high:.6g} s and {t_final / low:.6g} s, or change the horizon to "
+                f"{low * output_step:.6g} s or {high * output_step:.6g} s")
+        times = np.arange(count + 1) * float(output_step)
+    times[-1] = t_final
+    return times
+
+
+def kink_steps(delay_steps_: Iterable[int], n_steps: int, depth: int = KINK_DEPTH) -> np.ndarray:
+    """The grid points (in steps) where an exact-delay network's trajectories may kink: sums of up to ``depth``
+    link delays, ``0`` (the constant pre-history ends there) included.
+
+    Parameters
+    ----------
+    delay_steps_ : iterable of int
+        Each link's delay in steps (zeros are ignored).
+    n_steps : int
+        The last step of the run.
+    depth : int, default KINK_DEPTH
+        Largest number of delays in a sum.
+
+    Returns
+    -------
+    ndarray of bool, shape (n_steps + 1,)
+        True at the kinks.
+
+    Examples
+    --------
+    >>> kink_steps([3], 10, depth=2).nonzero()[0].tolist()
+    [0, 3, 6]
+    """
+    shifts = sorted({int(m) for m in delay_steps_ if 0 < m <= n_steps})
+    reach = np.zeros(n_steps + 1, dtype=bool)
+    reach[0] = True
+    level = reach.copy()
+    for _ in range(depth if shifts else 0):  # each pass adds one delay to every sum
+        following = np.zeros_like(level)
+        for m in shifts:
+            following[m:] |= level[:-m]
+        reach |= following
+        level = following
+        if not level.any():
+            break
+    return reach
+
+
+@dataclass(frozen=True)
+class SamplePlan:
+    """How the samples of a fixed-step run are made from the steps it stores.
+
+    Attributes
+    ----------
+    times : ndarray, shape (K,)
+        The output grid (:func:`output_times`).
+    steps : ndarray of int, shape (R,)
+        The steps whose values (outputs, states, state derivatives) the run stores, ascending.
+    left : ndarray of int, shape (K,)
+        Each sample's step ``n`` with ``t_n <= t < t_{n+1}``, as a position in :attr:`steps`.
+    theta : ndarray, shape (K,)
+        ``(t - t_n) / h``; 0 for a sample on a step (it takes that step as it is).
+    stencil : ndarray of int, shape (K, 4)
+        The positions in :attr:`steps` of the steps each sample's output cubic goes through (-1: unused, for a
+        stencil shortened by kinks).
+    weights : ndarray, shape (K, 4)
+        The Lagrange weights of the stencil at the sample.
+    """
+
+    times: np.ndarray
+    steps: np.ndarray
+    left: np.ndarray
+    theta: np.ndarray
+    stencil: np.ndarray
+    weights: np.ndarray
+
+    @property
+    def exact(self) -> bool:
+        """True when every sample is on a step (nothing is interpolated)."""
+        return not np.any(self.theta)
+
+    def rows_until(self, stored: int) -> int:
+        """How many samples are complete when the first ``stored`` steps of :attr:`steps` are stored.
+
+        Parameters
+        ----------
+        stored : int
+            Stored steps.
+        """
+        need = np.where(self.theta > 0, np.maximum(self.left + 1, self.stencil.max(axis=1)), self.left)
+        return int(np.searchsorted(np.maximum.accumulate(need), stored, side="left"))
+
+
+def _stencil(n: int, n_steps: int, kinks: np.ndarray) -> list[int]:
+    """The steps of the output cubic of a sample in ``[t_n, t_{n+1})``: four consecutive steps in one smooth piece,
+    centred when it can be, fewer when kinks leave less room (two: the step's ends)."""
+    for size in (4, 3):
+        for first in ((n - 1, n, n - 2) if size == 4 else (n - 1, n)):
+            last = first + size - 1
+            if first >= 0 and last <= n_steps and not kinks[first + 1:last].any():
+                return list(range(first, last + 1))
+    return [n, n + 1]
+
+
+def _plan(times: np.ndarray, h: float, n_steps: int, kinks: np.ndarray) -> SamplePlan:
+    position = times / h
+    left = np.floor(position + ON_GRID).astype(int)
+    theta = position - left
+    theta[theta < ON_GRID] = 0.0
+    left = np.minimum(left, n_steps)
+    stencils, needed = [], set(left.tolist())
+    for n, th in zip(left.tolist(), theta.tolist()):
+        if th == 0.0:
+            stencils.append([n])
+            continue
+        stencil = _stencil(n, n_steps, kinks)
+        stencils.append(stencil)
+        needed.update(stencil)
+        needed.add(n + 1)
+    steps = np.array(sorted(needed), dtype=int)
+    where = {s: k for k, s in enumerate(steps.tolist())}
+    K = len(times)
+    stencil = np.full((K, 4), -1, dtype=int)
+    weights = np.zeros((K, 4))
+    for k, (points, th) in enumerate(zip(stencils, theta.tolist())):
+        nodes = np.array(points, dtype=float) - left[k]
+        for j, node in enumerate(nodes):
+            others = np.delete(nodes, j)
+            weights[k, j] = np.prod((th - others) / (node - others)) if len(others) else 1.0
+            stencil[k, j] = where[points[j]]
+    return SamplePlan(times=times, steps=steps, left=np.array([where[n] for n in left.tolist()], dtype=int),
+                      theta=theta, stencil=stencil, weights=weights)
+
+
 @dataclass(frozen=True)
 class FixedGrid:
     """The grid of a fixed-step run.
@@ -122,17 +326,18 @@ class FixedGrid:
         The step (it divides every delay).
     n_steps : int
         Steps to the horizon (the last one ends at or just after it).
-    stride : int
-        A sample every ``stride`` steps (and one at the end).
+    samples : SamplePlan
+        The output grid and the steps it is made from.
     """
 
     h: float
     n_steps: int
-    stride: int
+    samples: SamplePlan
 
 
-def fixed_grid(t_final: float, dt: float, delays: Iterable[float], output_step: float | None) -> FixedGrid:
-    """The step (:func:`delay_step`), the number of steps and the output stride of a fixed-step run.
+def fixed_grid(t_final: float, dt: float, delays: Iterable[float], output_step: float | None,
+               exact_samples: bool = False) -> FixedGrid:
+    """The step (:func:`delay_step`), the number of steps and the samples of a fixed-step run.
 
     Parameters
     ----------
@@ -143,28 +348,129 @@ def fixed_grid(t_final: float, dt: float, delays: Iterable[float], output_step: 
     delays : iterable of float
         The exact link delays.
     output_step : float or None
-        Spacing of the stored samples (``None``: every step).
-    """
-    h = delay_step(delays, dt)
-    n_steps = max(1, math.ceil(t_final / h - 1e-9))
-    stride = 1 if output_step is None else max(1, int(round(output_step / h)))
-    return FixedGrid(h, n_steps, stride)
-
-
-def sample_grid(t_final: float, spacing: float) -> np.ndarray:
-    """Sample times ``0, spacing, 2 spacing, ...`` below ``t_final``, then ``t_final``.
-
-    Parameters
-    ----------
-    t_final : float
-        Horizon in seconds.
-    spacing : float
-        Seconds between samples.
+        Spacing of the stored samples (``None``: every step, then the horizon).
+    exact_samples : bool, default False
+        Choose a step that divides the output step and the horizon too, so that every sample is a step (the
+        engine with events, whose steps may be cut, samples only there).
 
     Examples
     --------
-    >>> sample_grid(1.0, 0.4).tolist()
-    [0.0, 0.4, 0.8, 1.0]
+    >>> grid = fixed_grid(1.0, 0.1, [0.25], 0.5)
+    >>> round(grid.h, 6), grid.n_steps, grid.samples.times.tolist(), grid.samples.exact
+    (0.083333, 12, [0.0, 0.5, 1.0], True)
     """
-    count = max(1, math.ceil(t_final / spacing - 1e-9))
-    return np.concatenate([np.arange(count) * spacing, [float(t_final)]])
+    delays = [float(T) for T in delays]
+    if output_step is not None:
+        output_times(t_final, output_step)  # refuse an output step that does not divide the horizon first
+    if exact_samples:
+        h = delay_step([*delays, float(t_final), *([] if output_step is None else [float(output_step)])], dt)
+    else:
+        h = delay_step(delays, dt)
+    n_steps = max(1, math.ceil(t_final / h - ON_GRID))
+    times = output_times(t_final, output_step, h)
+    steps = delay_steps(delays, h) if delays else []
+    return FixedGrid(h, n_steps, _plan(times, h, n_steps, kink_steps(steps, n_steps)))
+
+
+def hermite(xa: np.ndarray, fa: np.ndarray, xb: np.ndarray, fb: np.ndarray, h: float, theta) -> np.ndarray:
+    """The cubic Hermite interpolant of a step at the fraction ``theta``: through ``xa``, ``xb`` with slopes ``fa``,
+    ``fb`` (the dense output of RK4, docs/theory.md §10).
+
+    Parameters
+    ----------
+    xa, fa, xb, fb : ndarray
+        States and derivatives at both ends (the last axis the values, leading axes broadcast with ``theta``).
+    h : float
+        Step length.
+    theta : float or ndarray
+        Position in the step, 0 to 1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> float(hermite(np.array([0.0]), np.array([0.0]), np.array([1.0]), np.array([2.0]), 1.0, 0.5)[0])
+    0.25
+    """
+    theta = np.asarray(theta, dtype=float)
+    if theta.ndim:
+        theta = theta[..., None]
+    t2, t3 = theta * theta, theta * theta * theta
+    return ((2 * t3 - 3 * t2 + 1) * xa + (t3 - 2 * t2 + theta) * h * fa + (-2 * t3 + 3 * t2) * xb
+            + (t3 - t2) * h * fb)
+
+
+def resample(plan: SamplePlan, h: float, outputs: np.ndarray, states: np.ndarray,
+             derivatives: np.ndarray, count: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The samples of the output grid from the values a fixed-step run stored at :attr:`SamplePlan.steps`.
+
+    Parameters
+    ----------
+    plan : SamplePlan
+    h : float
+        The step.
+    outputs, states, derivatives : ndarray, shape (R, ...)
+        Outputs, states and the states' derivatives at the stored steps (the first ``R`` of them); the
+        derivatives may be None when :attr:`SamplePlan.exact`.
+    count : int, optional
+        Samples to make (default: all that the stored steps complete, :meth:`SamplePlan.rows_until`).
+
+    Returns
+    -------
+    times, outputs, states : ndarray
+        On the output grid (the first ``count`` samples).
+    """
+    count = plan.rows_until(len(outputs)) if count is None else count
+    if plan.exact:  # every sample is a stored step
+        return plan.times[:count].copy(), np.asarray(outputs)[:count], np.asarray(states)[:count]
+    theta, left = plan.theta[:count], plan.left[:count]
+    outputs, states = np.asarray(outputs), np.asarray(states)
+    y = outputs[left].copy() if count else outputs[:0].copy()
+    x = states[left].copy() if count else states[:0].copy()
+    between = np.flatnonzero(theta > 0)
+    if between.size:
+        right = left[between] + 1
+        x[between] = hermite(states[left[between]], derivatives[left[between]], states[right],
+                             derivatives[right], h, theta[between])
+        stencil, weights = plan.stencil[between], plan.weights[between]
+        acc = np.zeros((len(between), outputs.shape[1]))
+        for j in range(4):
+            used = stencil[:, j] >= 0
+            acc[used] += weights[used, j, None] * outputs[stencil[used, j]]
+        y[between] = acc
+    return plan.times[:count].copy(), y, x
+
+
+def step_trace(plan: SamplePlan, h: float, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The metric signals at every step below the horizon and at the horizon, from their values at every step.
+
+    Parameters
+    ----------
+    plan : SamplePlan
+        The run's samples (the horizon's value is made like its last sample).
+    h : float
+        The step.
+    rows : ndarray, shape (R, m)
+        The signals at steps ``0 .. R - 1``.
+
+    Returns
+    -------
+    times, values : ndarray
+        Every step ``t_n < horizon``, then the horizon (when the run got there).
+    """
+    rows = np.asarray(rows, dtype=float).reshape(len(rows), -1)
+    t_final = float(plan.times[-1])
+    times = np.arange(len(rows)) * h
+    below = int(np.searchsorted(times, t_final - ON_GRID * h, side="left"))
+    last = len(plan.times) - 1
+    steps = plan.steps
+    if plan.theta[last] == 0.0:
+        needed = [int(steps[plan.left[last]])]
+        weights = [1.0]
+    else:
+        used = plan.stencil[last] >= 0
+        needed = steps[plan.stencil[last][used]].tolist()
+        weights = plan.weights[last][used].tolist()
+    if max(needed) >= len(rows):  # stopped before the horizon
+        return times[:below], rows[:below]
+    value = sum(w * rows[n] for w, n in zip(weights, needed))
+    return np.concatenate([times[:below], [t_final]]), np.vstack([rows[:below], value[None, :]])

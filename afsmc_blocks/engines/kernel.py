@@ -60,7 +60,7 @@ from ..resources import FMU_TEMPLATES_PACKAGE, cache_dir, packaged_folder
 from ..settings import GAIN_NAMES
 from .flat_model import FlatNetwork
 from .kinds import AgentKind
-from .record import RecordPlan, plan_record
+from .record import EVERY_STEP_SUMMARY, RecordPlan, every_step_columns, metric_agents, plan_record
 
 __all__ = ["KernelNetwork", "CompiledKernel", "load_kernel", "kernel_key", "compile_kernel", "compiler",
            "default_threads", "COMPILE_FLAGS", "OPENMP_FLAG", "LONG", "TEMPLATE", "RK4_HEADER", "GENERATOR_MODULES"]
@@ -301,7 +301,7 @@ P_DOUBLE = ctypes.POINTER(ctypes.c_double)
 class _Net(ctypes.Structure):
     """The ``Net`` structure of ``flat_engine.c``, field by field."""
 
-    _fields_ = [*[(k, ctypes.c_long) for k in ("N", "L", "n", "n_state", "n_senders", "ring_len", "stride", "ws")],
+    _fields_ = [*[(k, ctypes.c_long) for k in ("N", "L", "n", "n_state", "n_senders", "ring_len", "ws")],
                 ("h", ctypes.c_double),
                 *[(k, P_LONG) for k in ("kind", "z_off", "c_off", "out_off", "prm_off", "order", "group_ptr")],
                 ("n_groups", ctypes.c_long),
@@ -316,7 +316,10 @@ class _Net(ctypes.Structure):
                 *[(k, P_DOUBLE) for k in ("k1", "k2", "k3", "k4", "xs")],
                 *[(k, ctypes.c_long) for k in ("n_out_full", "n_rec_out", "n_rec_state", "summary")],
                 *[(k, P_LONG) for k in ("rec_out", "rec_state")],
-                ("row", P_DOUBLE), ("threads", ctypes.c_long), ("flag", ctypes.c_void_p)]
+                ("row", P_DOUBLE), ("threads", ctypes.c_long), ("flag", ctypes.c_void_p),
+                ("n_store", ctypes.c_long), ("store_steps", P_LONG), ("d_out", P_DOUBLE),
+                *[(k, ctypes.c_long) for k in ("n_fine", "fine_summary", "f_cap")], ("fine_cols", P_LONG),
+                *[(k, P_DOUBLE) for k in ("f_out", "scratch", "f_t")]]
 
 
 def _contiguous_start(index: np.ndarray, what: str) -> np.ndarray:
@@ -343,8 +346,6 @@ class KernelNetwork:
         The flattened network (exact links).
     h : float
         The fixed step (an adaptive run: its first step).
-    stride : int
-        A sample every ``stride`` steps (fixed step).
     ring_steps : ndarray of int, optional
         Each link's delay in steps of ``h`` for the fixed-step ring (:func:`~afsmc_blocks.engines.grid.delay_steps`);
         None for the adaptive methods, which keep their own history.
@@ -362,14 +363,17 @@ class KernelNetwork:
     info : ndarray
         Where the kernel reports the time, agent and values of an error.
     progress : ndarray
-        The step reached and the samples written.
+        The step reached, the stored steps (samples of an adaptive run) and the rows of metric signals written.
+    every_step_labels : list of str
+        The metric signals kept at every step (:func:`~afsmc_blocks.engines.record.every_step_columns`, and the
+        summary's ``sync_error`` and ``tracking_error`` with a summary).
     history_bytes : int
         Size of the fixed-step delay ring.
     """
 
-    def __init__(self, model: FlatNetwork, h: float, stride: int, ring_steps: np.ndarray | None = None,
+    def __init__(self, model: FlatNetwork, h: float, ring_steps: np.ndarray | None = None,
                  plan: RecordPlan | None = None, threads: int | None = None):
-        self.model, self.h, self.stride = model, float(h), int(stride)
+        self.model, self.h = model, float(h)
         self.plan = plan = plan if plan is not None else plan_record(model, None)
         N, n, L = model.n_agents, model.n, len(model.links)
         self.n = n
@@ -440,10 +444,10 @@ class KernelNetwork:
         S = model.n_states
         self.stages = np.zeros((5, S))
         self.info = np.zeros(4 + 4 * n)
-        self.progress = np.zeros(2, dtype=LONG)
+        self.progress = np.zeros(3, dtype=LONG)
         self.delivered = np.zeros(max(L, 1), dtype=np.uintp)  # the kernel's pointers to what each link delivers
         self.net = _Net(N=N, L=L, n=n, n_state=S, n_senders=len(senders), ring_len=self.ring.shape[0],
-                        stride=self.stride, ws=self.ws, h=self.h, n_groups=len(model.groups), link_out=self.link_out,
+                        ws=self.ws, h=self.h, n_groups=len(model.groups), link_out=self.link_out,
                         **offsets)
         for name in ("kind", "z_off", "c_off", "out_off", "prm_off", "order", "group_ptr", "link_sender",
                      "link_steps", "link_slot", "in_ptr", "in_link", "slot_row"):
@@ -456,13 +460,22 @@ class KernelNetwork:
         self.rec_out = np.ascontiguousarray(plan.output_columns if picked else np.zeros(1), dtype=LONG)
         self.rec_state = np.ascontiguousarray(plan.state_columns if plan.state_columns is not None else np.zeros(1),
                                               dtype=LONG)
-        self.row = np.zeros(model.n_outputs if picked else 1)
+        fine, fine_labels = every_step_columns(model.output_labels, metric_agents(plan.record, N))
+        self.fine_cols = np.ascontiguousarray(fine if len(fine) else np.zeros(1), dtype=LONG)
+        self.every_step_labels = fine_labels + (list(EVERY_STEP_SUMMARY) if plan.n_summary else [])
+        self.row = np.zeros(model.n_outputs if picked or len(fine) else 1)
+        self.scratch = np.zeros(3 * n + 4)
         self.net.n_out_full, self.net.summary = model.n_outputs, int(plan.n_summary > 0)
         self.net.n_rec_out = plan.n_outputs - plan.n_summary
         self.net.n_rec_state = plan.n_states
         self.net.rec_out = self.rec_out.ctypes.data_as(P_LONG) if picked else None
         self.net.rec_state = self.rec_state.ctypes.data_as(P_LONG) if plan.state_columns is not None else None
         self.net.row = self.row.ctypes.data_as(P_DOUBLE)
+        self.net.n_fine, self.net.fine_summary = len(fine), int(plan.n_summary > 0)
+        self.net.fine_cols = self.fine_cols.ctypes.data_as(P_LONG)
+        self.net.scratch = self.scratch.ctypes.data_as(P_DOUBLE)
+        self.every_step = np.zeros((0, len(self.every_step_labels)))
+        self.every_step_t = np.zeros(0)
         self.threads = (threads or default_threads()) if self.kernel.threaded else 1
         self.net.threads = self.threads
         self.flags(N)
@@ -479,6 +492,49 @@ class KernelNetwork:
             self.net.flag = self.flag.ctypes.data
         for k, name in enumerate(("k1", "k2", "k3", "k4", "xs")):
             setattr(self.net, name, self.stages[k].ctypes.data_as(P_DOUBLE))
+
+    def store_at(self, steps: np.ndarray, derivatives: np.ndarray | None) -> None:
+        """Store the outputs, kept states and their derivatives at ``steps`` (fixed step; ascending).
+
+        Parameters
+        ----------
+        steps : ndarray of int
+            The steps (:attr:`~afsmc_blocks.engines.grid.SamplePlan.steps`).
+        derivatives : ndarray, shape (len(steps), kept states), or None
+            Where the derivatives go (the caller's, kept alive by it); None: not needed (every sample is a step).
+        """
+        self.store_steps = np.ascontiguousarray(steps, dtype=LONG)
+        self.net.n_store = len(self.store_steps)
+        self.net.store_steps = self.store_steps.ctypes.data_as(P_LONG)
+        self.net.d_out = None if derivatives is None else derivatives.ctypes.data_as(P_DOUBLE)
+
+    def keep_every_step(self, rows: int, times: bool = False) -> None:
+        """Room for ``rows`` rows of the metric signals (:attr:`every_step`), the rows written so far kept.
+
+        Parameters
+        ----------
+        rows : int
+            Rows in all.
+        times : bool, default False
+            Keep the time of each row too (the adaptive methods' accepted steps).
+        """
+        if not self.every_step_labels:
+            return
+        done = int(self.progress[2])
+        grown = np.zeros((rows, len(self.every_step_labels)))
+        grown[:done] = self.every_step[:done]
+        self.every_step = grown
+        self.net.f_out, self.net.f_cap = grown.ctypes.data_as(P_DOUBLE), rows
+        if times:
+            t = np.zeros(rows)
+            t[:done] = self.every_step_t[:done]
+            self.every_step_t = t
+            self.net.f_t = t.ctypes.data_as(P_DOUBLE)
+
+    @property
+    def every_step_full(self) -> bool:
+        """True when the rows of the metric signals are all written (make room with :meth:`keep_every_step`)."""
+        return bool(self.every_step_labels) and int(self.progress[2]) >= len(self.every_step)
 
     @property
     def history_bytes(self) -> int:

@@ -14,6 +14,12 @@ The compiled engines keep only what is asked for (:class:`RecordPlan`: column in
 output row and the state, and the summary computed in C at every sample); the other engines run in
 full and :func:`select` cuts their result down the same way, so that every engine gives the same
 columns. :func:`summary_columns` is the reference computation of the summary from full trajectories.
+
+Besides the samples, every engine keeps the *metric signals* at every integration step
+(:attr:`~afsmc_blocks.engines.result.SimulationResult.every_step`, :func:`every_step_columns`): ``x1``
+and its derivative ``x2`` of the agents whose ``x1`` is kept, and with a summary its ``sync_error``,
+``tracking_error`` and the slope of ``E^2`` (:data:`EVERY_STEP_SUMMARY`). That is channels x agents x
+steps, so a large network keeps the summary's three columns only.
 """
 
 from __future__ import annotations
@@ -27,12 +33,18 @@ from ..signals import AGENT_SIGNALS, signal_label
 from .result import SimulationResult
 
 __all__ = ["Record", "RecordPlan", "plan_record", "select", "summary_labels", "summary_columns", "SUMMARY_SIGNALS",
-           "RECORD_WORDS"]
+           "RECORD_WORDS", "EVERY_STEP_SIGNALS", "EVERY_STEP_SUMMARY", "metric_agents", "every_step_columns"]
 
 #: The statistics of the summary, per channel (``x1_*``) or over all channels (the others).
 SUMMARY_SIGNALS = ("x1_mean", "x1_min", "x1_max", "sync_error", "tracking_error", "u_absmax", "s_absmax")
 #: The words a record list may hold besides agent signal names.
 RECORD_WORDS = ("states", "links", "summary")
+#: The agent signals kept at every integration step for the metrics: ``x1`` and its derivative ``x2``
+#: (docs/theory.md §2), which the crossings and integrals interpolate with.
+EVERY_STEP_SIGNALS = ("x1", "x2")
+#: The summary columns kept at every integration step when a run keeps the summary: ``E``, the tracking error and
+#: ``d(E^2)/dt = 2 sum_{i != 1} (x_i^1 - x_1^1) . (x_i^2 - x_1^2)``, the slope the ISE's Hermite cubic needs.
+EVERY_STEP_SUMMARY = ("sync_error", "tracking_error", "sync_error_sq_rate")
 
 
 @dataclass(frozen=True)
@@ -119,6 +131,70 @@ class Record:
         """
         if self.agents is not None and max(self.agents) > n_agents:
             raise ValueError(f"agent {max(self.agents)} is to be recorded, but the network has {n_agents} agents")
+
+
+def metric_agents(record: Record | None, n_agents: int) -> list[int]:
+    """The agents whose metrics a run computes: those whose ``x1`` it keeps.
+
+    Parameters
+    ----------
+    record : Record or None
+        None: everything.
+    n_agents : int
+        Agents of the network.
+    """
+    record = record or Record()
+    if record.signals is not None and "x1" not in record.signals:
+        return []
+    return list(range(1, n_agents + 1)) if record.agents is None else sorted(set(record.agents))
+
+
+def every_step_columns(output_labels: Sequence[str], agents: Sequence[int]) -> tuple[np.ndarray, list[str]]:
+    """Where the metric signals (:data:`EVERY_STEP_SIGNALS`) of ``agents`` are in an output row, and their labels.
+
+    Parameters
+    ----------
+    output_labels : sequence of str
+        The labels of the row (``agent<i>_<signal>[k]``, ...).
+    agents : sequence of int
+        The agents (from 1).
+
+    Returns
+    -------
+    columns : ndarray of int
+    labels : list of str
+        Agent by agent, ``x1`` then ``x2``, channel by channel; agents without those outputs are left out.
+    """
+    index = {label: k for k, label in enumerate(output_labels)}
+    columns, labels = [], []
+    for i in agents:
+        for name in EVERY_STEP_SIGNALS:
+            c = 0
+            while signal_label(i, name, c) in index:
+                columns.append(index[signal_label(i, name, c)])
+                labels.append(signal_label(i, name, c))
+                c += 1
+    return np.asarray(columns, dtype=int), labels
+
+
+def _every_step(result: SimulationResult | None, record: Record, n_agents: int, reference) -> SimulationResult | None:
+    """The metric signals of a full run cut down to what ``record`` keeps, with the summary's sync columns."""
+    if result is None:
+        return None
+    columns, labels = every_step_columns(result.output_labels, metric_agents(record, n_agents))
+    values = result.outputs[:, columns]
+    if record.summary:
+        n = len(np.asarray(reference).reshape(-1))
+        index = {label: k for k, label in enumerate(result.output_labels)}
+        x1, x2 = (result.outputs[:, [[index[signal_label(i, name, c)] for c in range(n)]
+                                     for i in range(1, n_agents + 1)]].transpose(1, 0, 2) for name in ("x1", "x2"))
+        error = np.sqrt(((x1[1:] - x1[:1]) ** 2).sum(axis=(0, 2)))
+        tracking = np.abs(x1 - np.asarray(reference, dtype=float)).max(axis=(0, 2))
+        rate = 2 * ((x1[1:] - x1[:1]) * (x2[1:] - x2[:1])).sum(axis=(0, 2))
+        values = np.column_stack([values, error, tracking, rate])
+        labels = [*labels, *EVERY_STEP_SUMMARY]
+    return SimulationResult(t=result.t, outputs=values, states=result.states[:, :0], output_labels=labels,
+                            state_labels=[], step=result.step, interrupted=result.interrupted, engine=result.engine)
 
 
 def summary_labels(n: int) -> list[str]:
@@ -295,4 +371,6 @@ def select(result: SimulationResult, record: Record | None, n_agents: int, refer
                             state_labels=[result.state_labels[k] for k in states], step=result.step,
                             interrupted=result.interrupted, rhs_evaluations=result.rhs_evaluations,
                             history_bytes=result.history_bytes, backend=result.backend, method=result.method,
-                            steps=result.steps, rejected_steps=result.rejected_steps, engine=result.engine)
+                            steps=result.steps, rejected_steps=result.rejected_steps, engine=result.engine,
+                            terminated=result.terminated, termination=result.termination,
+                            every_step=_every_step(result.every_step, record, n_agents, reference))

@@ -27,7 +27,8 @@ class SimulationResult:
         Columns named by :attr:`output_labels` (diagram labels ``agent<i>_<signal>[k]``).
     states : ndarray, shape (K, n_states)
     step : float
-        Integration step used.
+        The integration step actually used (the fixed step, which divides every link delay; for an adaptive
+        method the mean accepted step).
     interrupted : bool
         True if the run was stopped with Ctrl-C; the trajectories end where it stopped.
     rhs_evaluations : int
@@ -50,6 +51,11 @@ class SimulationResult:
         sample there.
     termination : str
         Who asked to stop, when and why (empty unless :attr:`terminated`).
+    every_step : SimulationResult or None
+        The metric signals at every integration step below the horizon and at the horizon (``x1`` and ``x2`` of
+        the agents whose metrics are computed, and the summary's ``sync_error`` and ``tracking_error``): the
+        metrics are computed on it, so that they do not depend on the output grid (docs/theory.md §11). None
+        when the engine keeps none (a bare diagram, the co-simulation engine).
     """
 
     t: np.ndarray
@@ -68,6 +74,7 @@ class SimulationResult:
     engine: str = "blocks"
     terminated: bool = False
     termination: str = ""
+    every_step: SimulationResult | None = None
     _index: dict = field(default_factory=dict, repr=False)
 
     def __post_init__(self):

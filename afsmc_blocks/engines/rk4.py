@@ -1,7 +1,10 @@
 """Classical fixed-step RK4 with stage callbacks: the integrator of the block engine and the numpy flat engine.
 
 The C kernel and the FMUs run the same scheme from one C header (``fmus/afsmc_rk4.h``), with the
-same order of operations, so their results agree with these to rounding.
+same order of operations, so their results agree with these to rounding. The samples are made on the
+output grid from the steps the run stores (:func:`~afsmc_blocks.engines.grid.resample`: the Hermite
+interpolant of the states, the cubic through four steps of the outputs); the metric signals are kept at
+every step besides (:attr:`~afsmc_blocks.engines.driver.Samples.every_step`).
 """
 
 from __future__ import annotations
@@ -11,13 +14,14 @@ from collections.abc import Callable
 import numpy as np
 
 from .driver import Position, Samples, drive
+from .grid import SamplePlan, resample, step_trace
 
 __all__ = ["run_rk4"]
 
 
-def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, stride: int, *, sample: Callable,
-            check: Callable, progress: bool = False) -> Samples:
-    """Integrate ``n_steps`` RK4 steps of ``h`` from ``x``, sampling every ``stride`` steps.
+def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, plan: SamplePlan, *, sample: Callable,
+            check: Callable, progress: bool = False, fine: np.ndarray | None = None) -> Samples:
+    """Integrate ``n_steps`` RK4 steps of ``h`` from ``x``, sampling on the output grid of ``plan``.
 
     Parameters
     ----------
@@ -30,21 +34,38 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, stride: int,
         Step.
     n_steps : int
         Number of steps.
-    stride : int
-        A sample every ``stride`` steps (from the stage-0 ``aux``), and one at the end.
+    plan : SamplePlan
+        The output grid and the steps whose outputs, states and derivatives (from the stage-0 ``aux`` and
+        ``xdot``) make it.
     sample : callable
-        ``sample(aux) -> outputs`` of the stored sample.
+        ``sample(aux) -> outputs`` of a stored step.
     check : callable
         ``check(t, x)`` after every step; raises when the run diverged.
     progress : bool, default False
         Show a tqdm progress bar.
+    fine : ndarray of int, optional
+        Columns of ``sample(aux)`` kept at every step (the metric signals; none by default).
 
     Returns
     -------
     Samples
     """
-    times, outs, states = [], [], []
+    stored = {"outputs": [], "states": [], "derivatives": []}
+    wanted = plan.steps
+    every = []
     current = [x]
+    cursor = [0]
+
+    def keep(n: int, t: float, x: np.ndarray, xdot: np.ndarray, aux) -> None:
+        row = None
+        if cursor[0] < len(wanted) and wanted[cursor[0]] == n:
+            row = np.asarray(sample(aux))
+            stored["outputs"].append(row)
+            stored["states"].append(x.copy())
+            stored["derivatives"].append(np.asarray(xdot).copy())
+            cursor[0] += 1
+        if fine is not None:
+            every.append((row if row is not None else np.asarray(sample(aux)))[fine])
 
     def advance(n0: int, n1: int, position: Position) -> None:
         x = current[0]
@@ -52,10 +73,7 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, stride: int,
             position.step = n
             t = n * h
             k1, aux = stage(n, 0, t, x)
-            if n % stride == 0:
-                times.append(t)
-                outs.append(sample(aux))
-                states.append(x.copy())
+            keep(n, t, x, k1, aux)
             k2 = stage(n, 1, t + h / 2, x + h / 2 * k1)[0]
             k3 = stage(n, 2, t + h / 2, x + h / 2 * k2)[0]
             k4 = stage(n, 3, t + h, x + h * k3)[0]
@@ -64,12 +82,13 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, stride: int,
             check(t + h, x)
 
     def finish() -> None:
-        # final sample: the packets at t_final need the stage-0 history of step n_steps
+        # the last step's end: the packets at t_n need the stage-0 history of step n_steps
         x = current[0]
-        _, aux = stage(n_steps, 0, n_steps * h, x)
-        times.append(n_steps * h)
-        outs.append(sample(aux))
-        states.append(x.copy())
+        xdot, aux = stage(n_steps, 0, n_steps * h, x)
+        keep(n_steps, n_steps * h, x, xdot, aux)
 
     n, interrupted = drive(advance, finish, n_steps, h, progress=progress, chunk=lambda n0: 100)
-    return Samples(times, outs, states, interrupted, 4 * n + (1 if not interrupted else 0))
+    times, outputs, states = resample(plan, h, *(np.asarray(stored[k]) for k in ("outputs", "states", "derivatives")))
+    every_t, every = (None, None) if fine is None else step_trace(plan, h, np.asarray(every).reshape(len(every), -1))
+    return Samples(times, outputs, states, interrupted, 4 * n + (1 if not interrupted else 0),
+                   every_step_t=every_t, every_step=every)

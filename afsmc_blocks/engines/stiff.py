@@ -25,7 +25,7 @@ from ..delay import ExactDelay
 from ..errors import SimulationDivergedError
 from .evaluator import DiagramEvaluator
 from .events import EVENT_TOLERANCE
-from .grid import sample_grid
+from .grid import output_times
 from .hybrid import DiagramEvents, HybridBlock, Termination
 from .options import RunOptions, initial_vector
 from .result import SimulationResult
@@ -122,7 +122,7 @@ def run_stiff(model, t_final: float, options: RunOptions) -> SimulationResult:
 
     events = DiagramEvents(ev, lambda t, xs: evaluate(t, xs)[2])
     jac = _jacobian(ev)
-    grid = sample_grid(t_final, options.output_step or options.dt)
+    grid = output_times(t_final, options.output_step, options.dt)
     times, outs, states = [], [], []
     stop: Termination | None = None
 
