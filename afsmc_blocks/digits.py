@@ -24,7 +24,7 @@ MAX_SIGNIFICANT = 6
 #: The footnote of every table whose numbers are printed by :func:`format_measured`.
 DIGITS_NOTE = ("Digits: each number is printed to the decimal place of its estimated integration error (its "
                "difference from a more accurate run, docs/accuracy.md), at most six significant digits; 0±e: smaller "
-               "than its error e. Metrics as docs/theory.md §11, on the stored samples.")
+               "than its error e. Metrics as docs/theory.md §11, on every integration step.")
 
 # a magnitude outside [1e-3, 1e6) is printed in scientific notation
 _FIXED_RANGE = (-3, 5)

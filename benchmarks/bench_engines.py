@@ -353,11 +353,11 @@ def _row(n: int, plan: dict, jitcdde: bool) -> dict:
 
     def short_c(horizon):
         """The C backend over a shorter horizon, sampled every 0.05 s, for the comparisons."""
-        return simulate_flat(network, horizon, output_step=0.05, backend="c")
+        return simulate_flat(network, horizon, output_step=min(horizon, 0.05), backend="c")
 
     horizon = plan["numpy"].get(n)
     if horizon:
-        numpy, wall, cpu = _extrapolated(lambda h: simulate_flat(network, h, output_step=0.05, backend="numpy"),
+        numpy, wall, cpu = _extrapolated(lambda h: simulate_flat(network, h, output_step=min(h, 0.05), backend="numpy"),
                                          horizon)
         row |= {"numpy_horizon_s": horizon, "numpy_wall_s": wall, "numpy_cpu_s": cpu,
                 "numpy_us_per_eval": 1e6 * cpu / row["rhs_evaluations"],
@@ -372,7 +372,7 @@ def _row(n: int, plan: dict, jitcdde: bool) -> dict:
         start = time.perf_counter()
         network.system  # noqa: B018  (python-control's interconnect, built here, outside the timed run)
         row["diagram_build_s"] = time.perf_counter() - start
-        blocks, wall, cpu = _extrapolated(lambda h: simulate(network, h, output_step=0.05), horizon)
+        blocks, wall, cpu = _extrapolated(lambda h: simulate(network, h, output_step=min(h, 0.05)), horizon)
         row |= {"blocks_horizon_s": horizon, "blocks_wall_s": wall, "blocks_cpu_s": cpu,
                 "blocks_over_c_cpu": cpu / row["c_cpu_s"], "blocks_over_c_wall": wall / row["c_wall_s"],
                 "max_abs_diff_c_blocks": _max_difference(short_c(horizon), blocks)}

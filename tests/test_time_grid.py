@@ -209,3 +209,27 @@ def test_the_metrics_of_every_step_are_accurate_to_the_integration():
     assert len(times) >= 6
     for key in times:
         assert abs(metrics[0][key] - metrics[1][key]) < 1e-9, (key, metrics[0][key], metrics[1][key])
+
+
+def test_the_cosimulation_refuses_an_output_grid_between_its_communication_points():
+    """The co-simulation knows the agents only at its communication points: an output step that is no multiple of
+    the communication step is refused before any FMU is built."""
+    from afsmc_blocks.fmi import cosimulate
+
+    with pytest.raises(ValueError, match=r"communication points, every 0\.01 s .* 0\.015 s between two of them"):
+        cosimulate(paper.rip_network(), 0.6, communication_step=0.01, output_step=0.015)
+
+
+@pytest.mark.parametrize("how", [pytest.param(dict(engine="flat", method="dopri5"), marks=needs_gcc),
+                                 dict(engine="blocks", method="bdf", delay_model="pade")],
+                         ids=["dopri5", "bdf"])
+def test_the_adaptive_and_implicit_methods_keep_their_accepted_steps_for_the_metrics(how):
+    """The metrics of a run with error control come from its accepted steps (which do not depend on where it samples):
+    the same at output steps 0.01 and 0.5 s."""
+    how = dict(how)
+    network = paper.rip_network(delay_model=how.pop("delay_model", "exact"))
+    runs = [simulate(network, 3.0, output_step=spacing, **how) for spacing in (0.01, 0.5)]
+    assert np.array_equal(runs[0].every_step.t, runs[1].every_step.t)
+    assert len(runs[0].every_step.t) == runs[0].steps + 1  # the start and every accepted step
+    metrics = [_flat_metrics(run_metrics(network, run)) for run in runs]
+    assert len(metrics[0]) > 0 and _same(*metrics) == []

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -250,7 +251,8 @@ def frozen_weight_response(network: Network, point: ConsensusPoint, delay: float
     plant_rows = np.array([label.startswith("plant") for label in labels])
     x0 = x_star.copy()
     x0[plant_rows] += amplitude * np.random.default_rng(seed).standard_normal(plant_rows.sum())
-    result = simulate(exact, horizon, dt=dt, x0=x0, output_step=max(dt, 0.05), engine="flat")
+    spacing = horizon / max(1, math.floor(horizon / max(dt, 0.05)))  # about 0.05 s, dividing the horizon
+    result = simulate(exact, horizon, dt=dt, x0=x0, output_step=spacing, engine="flat")
     deviation = np.abs(result.states[:, plant_rows] - x_star[plant_rows]).max(axis=1)
     predicted = delay_sweep(network, point, [delay], (order,), base_net)[order][0]
     return FrozenWeightResponse(delay=float(delay), t=result.t, deviation=deviation, predicted_rate=float(predicted))

@@ -21,8 +21,6 @@ What a cut step means for the exact links is stated there and in docs/theory.md 
 
 from __future__ import annotations
 
-import re
-
 import control as ct
 import numpy as np
 
@@ -122,7 +120,7 @@ def run_blocks(system: ct.InterconnectedSystem, default_x0: np.ndarray, t_final:
     try:
         with np.errstate(all="ignore"):
             x, passes = _initialise(ev, x, rings, consistent_start)
-            fine, fine_labels = every_step_columns(system.output_labels, _agents(system.output_labels))
+            fine, fine_labels = every_step_columns(system.output_labels)
             if events:
                 run, stop = run_rk4_events(ev.evaluate, clock, record, events, x, grid.h, grid.n_steps,
                                            grid.samples, sample=ev.system_outputs, check=check,
@@ -140,15 +138,6 @@ def run_blocks(system: ct.InterconnectedSystem, default_x0: np.ndarray, t_final:
     return run.result(system.output_labels, system.state_labels, grid.h, fine_labels if len(fine) else None,
                       rhs_evaluations=run.evaluations + passes,
                       history_bytes=sum(ring.nbytes for ring, _ in rings), engine="blocks", **extra)
-
-
-def _agents(labels) -> list[int]:
-    """The agents of a diagram that has the outputs ``agent<i>_x1[k]`` (build_network's labels)."""
-    found = {int(m.group(1)) for label in labels if (m := _AGENT_X1.match(label))}
-    return sorted(found)
-
-
-_AGENT_X1 = re.compile(r"agent(\d+)_x1\[0\]$")
 
 
 def _initialise(ev: DiagramEvaluator, x: np.ndarray, rings, consistent_start: bool) -> tuple[np.ndarray, int]:

@@ -24,6 +24,7 @@ steps, so a large network keeps the summary's three columns only.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -149,15 +150,16 @@ def metric_agents(record: Record | None, n_agents: int) -> list[int]:
     return list(range(1, n_agents + 1)) if record.agents is None else sorted(set(record.agents))
 
 
-def every_step_columns(output_labels: Sequence[str], agents: Sequence[int]) -> tuple[np.ndarray, list[str]]:
+def every_step_columns(output_labels: Sequence[str],
+                       agents: Sequence[int] | None = None) -> tuple[np.ndarray, list[str]]:
     """Where the metric signals (:data:`EVERY_STEP_SIGNALS`) of ``agents`` are in an output row, and their labels.
 
     Parameters
     ----------
     output_labels : sequence of str
         The labels of the row (``agent<i>_<signal>[k]``, ...).
-    agents : sequence of int
-        The agents (from 1).
+    agents : sequence of int, optional
+        The agents (from 1); default every agent with an output ``agent<i>_x1[0]``.
 
     Returns
     -------
@@ -166,6 +168,8 @@ def every_step_columns(output_labels: Sequence[str], agents: Sequence[int]) -> t
         Agent by agent, ``x1`` then ``x2``, channel by channel; agents without those outputs are left out.
     """
     index = {label: k for k, label in enumerate(output_labels)}
+    if agents is None:
+        agents = sorted({int(m.group(1)) for label in output_labels if (m := _AGENT_X1.match(label))})
     columns, labels = [], []
     for i in agents:
         for name in EVERY_STEP_SIGNALS:
@@ -175,6 +179,9 @@ def every_step_columns(output_labels: Sequence[str], agents: Sequence[int]) -> t
                 labels.append(signal_label(i, name, c))
                 c += 1
     return np.asarray(columns, dtype=int), labels
+
+
+_AGENT_X1 = re.compile(r"agent(\d+)_x1\[0\]$")
 
 
 def _every_step(result: SimulationResult | None, record: Record, n_agents: int, reference) -> SimulationResult | None:

@@ -28,6 +28,7 @@ from .events import EVENT_TOLERANCE
 from .grid import output_times
 from .hybrid import DiagramEvents, HybridBlock, Termination
 from .options import RunOptions, initial_vector
+from .record import every_step_columns
 from .result import SimulationResult
 
 __all__ = ["run_stiff", "IMPLICIT_METHODS", "stiff_reason"]
@@ -124,6 +125,8 @@ def run_stiff(model, t_final: float, options: RunOptions) -> SimulationResult:
     jac = _jacobian(ev)
     grid = output_times(t_final, options.output_step, options.dt)
     times, outs, states = [], [], []
+    fine, fine_labels = every_step_columns(system.output_labels)
+    every_t, every = [], []
     stop: Termination | None = None
 
     def emit(t, xs):
@@ -131,6 +134,13 @@ def run_stiff(model, t_final: float, options: RunOptions) -> SimulationResult:
         times.append(t)
         outs.append(ev.system_outputs(y, u))
         states.append(xs.copy())
+
+    def keep(t, xs):
+        """The metric signals at an accepted step (and at the start)."""
+        if len(fine) and (not every_t or t > every_t[-1]):
+            _, y, u = evaluate(t, xs)
+            every_t.append(t)
+            every.append(ev.system_outputs(y, u)[fine])
 
     def fun(t, xs):
         return evaluate(t, xs)[0]
@@ -147,6 +157,7 @@ def run_stiff(model, t_final: float, options: RunOptions) -> SimulationResult:
         with np.errstate(all="ignore"):
             t, k = 0.0, 0  # k: the next sample
             x, _, stop = events.iterate(0.0, x, set()) if events else (x, False, None)
+            keep(0.0, x)
             while stop is None and t < t_final:
                 bound = min(t_final, events.next_time()) if events else t_final
                 solver = solver_class(fun, t, x, bound, rtol=rtol, atol=atol, max_step=max_step, jac=jac)
@@ -176,6 +187,7 @@ def run_stiff(model, t_final: float, options: RunOptions) -> SimulationResult:
                     while k < grid.size and grid[k] < tb - 1e-12 * max(1.0, tb):
                         emit(grid[k], dense(grid[k]))
                         k += 1
+                    keep(tb, xb)
                     if events:
                         more, stop = events.step_completed(tb, xb, evaluate(tb, xb)[2])
                         if stop is None:
@@ -200,6 +212,11 @@ def run_stiff(model, t_final: float, options: RunOptions) -> SimulationResult:
         events.engage(False)
     mean_step = (times[-1] if times else t_final) / max(count["steps"], 1)
     extra = {"terminated": True, "termination": stop.message} if stop is not None else {}
+    if every_t:
+        extra["every_step"] = SimulationResult(t=np.asarray(every_t), outputs=np.asarray(every),
+                                               states=np.zeros((len(every_t), 0)), output_labels=fine_labels,
+                                               state_labels=[], step=mean_step, method=options.method,
+                                               engine="blocks")
     return SimulationResult(t=np.asarray(times), outputs=np.asarray(outs), states=np.asarray(states),
                             output_labels=list(system.output_labels), state_labels=list(system.state_labels),
                             step=mean_step, rhs_evaluations=count["rhs"], method=options.method, steps=count["steps"],

@@ -21,7 +21,6 @@ through the ``afsmc_blocks.engines`` entry point): ``simulate(network, T, engine
 
 from __future__ import annotations
 
-import math
 import os
 import shutil
 import tempfile
@@ -30,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..engines import Engine, SimulationResult
-from ..engines.grid import delay_steps
+from ..engines.grid import ON_GRID, delay_steps, output_times
 from ..engines.options import RunOptions
 from ..engines.ring import DelayRing
 from ..errors import AlgebraicLoopError, SimulationDivergedError
@@ -175,7 +174,8 @@ def cosimulate(network: Network, t_final: float, *, communication_step: float = 
     rk4_step : float, optional
         Largest internal RK4 step of the FMUs (their ``rk4_step`` parameter); default ``min(H, 1 ms)``.
     output_step : float, optional
-        Spacing of the stored samples (a multiple of ``H``; default every step).
+        Spacing of the stored samples: they are exactly ``0, output_step, ..., t_final``, at communication points
+        (so the output step and the horizon are whole multiples of ``H``); default every step.
     interpolation : {"linear", "hold"}
         How a delayed packet is fed over one step (see the module documentation).
     fmu_dir : path-like, optional
@@ -214,21 +214,29 @@ def cosimulate(network: Network, t_final: float, *, communication_step: float = 
         raise ValueError(f"interpolation must be one of {INTERPOLATIONS}, got {interpolation!r}")
     _link_steps(network, h)
     rk4 = min(h, 1e-3) if rk4_step is None else float(rk4_step)
+    times = output_times(t_final, output_step, h)
+    points = times / h
+    between = np.flatnonzero(np.abs(points - np.rint(points)) > ON_GRID * np.maximum(1.0, points))
+    if between.size:
+        raise ValueError(f"the co-simulation samples at its communication points, every {h:g} s (simulation.dt); "
+                         f"the output grid 0, {output_step or h:g}, ..., {t_final:g} s has {times[between[0]]:.9g} s "
+                         "between two of them: choose an output step (simulation.output_step) and a horizon "
+                         "(simulation.horizon) that are whole multiples of the communication step")
+    n_steps = int(np.rint(points[-1]))
+    sample_steps = {int(n) for n in np.rint(points)}
     paths = fmus or export_agents(network, fmu_dir, rk4_step=rk4, fmi_version=fmi_version)
-    n_steps = max(1, math.ceil(t_final / h - 1e-9))
-    stride = 1 if output_step is None else max(1, int(round(output_step / h)))
     loaded: dict[int, CoSimulationFMU] = {}
     try:
         for i, path in paths.items():
             loaded[i] = import_fmu(path, interface="cs", name=f"agent{i}", parameters={"rk4_step": rk4})
             loaded[i].retry_discarded = False  # the agent FMUs never discard a step: no state saved per step
-        return _run(network, loaded, h, n_steps, stride, interpolation == "linear")
+        return _run(network, loaded, h, n_steps, sample_steps, interpolation == "linear", times)
     finally:
         for fmu in loaded.values():
             fmu.close()
 
 
-def _run(network, fmus, h, n_steps, stride, linear) -> SimulationResult:
+def _run(network, fmus, h, n_steps, sample_steps, linear, times_out) -> SimulationResult:
     wiring = _Wiring(network, fmus, h)
     out_labels, state_labels = _record_labels(network, fmus)
     times, outs, states = [], [], []
@@ -258,8 +266,8 @@ def _run(network, fmus, h, n_steps, stride, linear) -> SimulationResult:
     for n in range(n_steps + 1):
         settle(n, len(fmus) + 2 if (n == 0 or wiring.instant) else 1)
         wiring.record(n, current, start=n == 0)
-        if n % stride == 0 or n == n_steps:
-            times.append(n * h)
+        if n in sample_steps:
+            times.append(times_out[len(times)])
             values = {i: (current[i], inputs[i], fmus[i].get_states()) for i in fmus}
             outs.append([values[i][pick[kind]][k] for _, i, kind, k in out_labels])
             states.append([values[i][2][k] for _, i, _, k in state_labels])
