@@ -133,14 +133,16 @@ def test_delay_history_is_bounded_by_the_longest_delay_not_the_horizon(backend):
 
     def peak(t_final):
         tracemalloc.start()
-        simulate_flat(net, t_final, output_step=t_final, backend=backend)
+        result = simulate_flat(net, t_final, output_step=t_final, backend=backend)
         peak_bytes = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-        return peak_bytes
+        return peak_bytes, result.every_step.outputs.nbytes + result.every_step.t.nbytes
 
     peak(0.02)  # warm caches (lambdify, imports) outside the measurement
-    small, large = peak(0.1), peak(0.6)
-    assert large < small + 64 * 1024, (small, large)
+    (small, trace_small), (large, trace_large) = peak(0.1), peak(0.6)
+    # the metric signals at every step grow with the horizon by design (docs/theory.md §11; held while the result
+    # is made from them: twice); nothing else does
+    assert large < small + 64 * 1024 + 2 * (trace_large - trace_small), (small, large, trace_small, trace_large)
 
 
 def test_bad_engine_and_unsupported_models_are_clear_errors():

@@ -233,3 +233,26 @@ def test_the_adaptive_and_implicit_methods_keep_their_accepted_steps_for_the_met
     assert len(runs[0].every_step.t) == runs[0].steps + 1  # the start and every accepted step
     metrics = [_flat_metrics(run_metrics(network, run)) for run in runs]
     assert len(metrics[0]) > 0 and _same(*metrics) == []
+
+
+@needs_gcc
+def test_the_memory_estimate_counts_the_metric_signals_at_every_step(odd_network):
+    """The estimate of a run's metric trace is what the result holds (steps x (signals + time)), and the stored steps
+    a grid between the steps needs are counted besides the samples."""
+    from afsmc_blocks.engines.flat_model import FlatNetwork
+    from afsmc_blocks.engines.kernel import KernelNetwork
+    from afsmc_blocks.engines.memory import run_bytes
+    from afsmc_blocks.engines.record import plan_record
+
+    model = FlatNetwork(odd_network, None)
+    plan = plan_record(model, None)
+    grid = fixed_grid(0.5, 1e-3, model.delay, 0.01)
+    result = simulate(odd_network, 0.5, engine="flat", backend="c", output_step=0.01)
+    columns = len(KernelNetwork(model, grid.h, plan=plan).every_step_labels)
+    estimate = run_bytes(model, plan, len(result.t), stored_steps=len(grid.samples.steps),
+                         every_step=(grid.n_steps + 1, columns))
+    trace = result.every_step
+    assert len(trace.t) == grid.n_steps + 1  # every step below the horizon, and the horizon
+    assert estimate["metric signals at every step"] == trace.outputs.nbytes + trace.t.nbytes
+    assert estimate["stored steps"] == len(grid.samples.steps) * (plan.n_outputs + 1 + 2 * plan.n_states) * 8
+    assert len(grid.samples.steps) <= 4 * len(result.t)

@@ -275,45 +275,51 @@ class SamplePlan:
         return int(np.searchsorted(np.maximum.accumulate(need), stored, side="left"))
 
 
-def _stencil(n: int, n_steps: int, kinks: np.ndarray) -> list[int]:
-    """The steps of the output cubic of a sample in ``[t_n, t_{n+1})``: four consecutive steps in one smooth piece,
-    centred when it can be, fewer when kinks leave less room (two: the step's ends)."""
-    for size in (4, 3):
-        for first in ((n - 1, n, n - 2) if size == 4 else (n - 1, n)):
-            last = first + size - 1
-            if first >= 0 and last <= n_steps and not kinks[first + 1:last].any():
-                return list(range(first, last + 1))
-    return [n, n + 1]
+#: The output stencils in the order they are tried: (points, first point relative to the step ``n`` with
+#: ``t_n <= t < t_{n+1}``): four centred, four to the right, four to the left, then three, then the step's ends.
+_STENCILS = ((4, -1), (4, 0), (4, -2), (3, -1), (3, 0), (2, 0))
 
 
 def _plan(times: np.ndarray, h: float, n_steps: int, kinks: np.ndarray) -> SamplePlan:
+    """The steps each sample is made from: the first stencil of :data:`_STENCILS` inside the run that straddles no
+    kink (a kink may be at its ends: the trajectories are smooth up to it from either side)."""
     position = times / h
     left = np.floor(position + ON_GRID).astype(int)
     theta = position - left
     theta[theta < ON_GRID] = 0.0
     left = np.minimum(left, n_steps)
-    stencils, needed = [], set(left.tolist())
-    for n, th in zip(left.tolist(), theta.tolist()):
-        if th == 0.0:
-            stencils.append([n])
-            continue
-        stencil = _stencil(n, n_steps, kinks)
-        stencils.append(stencil)
-        needed.update(stencil)
-        needed.add(n + 1)
-    steps = np.array(sorted(needed), dtype=int)
-    where = {s: k for k, s in enumerate(steps.tolist())}
     K = len(times)
-    stencil = np.full((K, 4), -1, dtype=int)
+    first, size = left.copy(), np.ones(K, dtype=int)
+    between = np.flatnonzero(theta > 0)
+    if between.size:
+        before = np.concatenate([[0], np.cumsum(kinks)])  # kinks at steps < i
+        n = left[between]
+        chosen = np.zeros(between.size, dtype=bool)
+        for points, offset in _STENCILS:
+            a, b = n + offset, n + offset + points - 1
+            inside = (a >= 0) & (b <= n_steps)
+            clear = np.zeros_like(inside)
+            clear[inside] = before[b[inside]] - before[a[inside] + 1] == 0  # no kink strictly between a and b
+            take = clear & ~chosen
+            first[between[take]], size[between[take]] = a[take], points
+            chosen |= take
+    offsets = np.arange(4)
+    points = first[:, None] + offsets  # (K, 4), the unused ones masked below
+    used = offsets < size[:, None]
+    steps = np.unique(points[used])
+    stencil = np.where(used, np.searchsorted(steps, np.where(used, points, 0)), -1)
+    nodes = (points - left[:, None]).astype(float)
     weights = np.zeros((K, 4))
-    for k, (points, th) in enumerate(zip(stencils, theta.tolist())):
-        nodes = np.array(points, dtype=float) - left[k]
-        for j, node in enumerate(nodes):
-            others = np.delete(nodes, j)
-            weights[k, j] = np.prod((th - others) / (node - others)) if len(others) else 1.0
-            stencil[k, j] = where[points[j]]
-    return SamplePlan(times=times, steps=steps, left=np.array([where[n] for n in left.tolist()], dtype=int),
-                      theta=theta, stencil=stencil, weights=weights)
+    for j in range(4):  # Lagrange: prod over the other used nodes of (theta - x_m) / (x_j - x_m)
+        w = np.where(used[:, j], 1.0, 0.0)
+        for m in range(4):
+            if m != j:
+                other = used[:, m]
+                factor = (theta - nodes[:, m]) / np.where(other, nodes[:, j] - nodes[:, m], 1.0)
+                w = np.where(other, w * factor, w)
+        weights[:, j] = w
+    return SamplePlan(times=times, steps=steps, left=np.searchsorted(steps, left), theta=theta, stencil=stencil,
+                      weights=weights)
 
 
 @dataclass(frozen=True)

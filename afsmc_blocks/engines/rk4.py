@@ -52,7 +52,8 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, plan: Sample
     """
     stored = {"outputs": [], "states": [], "derivatives": []}
     wanted = plan.steps
-    every = []
+    every = np.empty((n_steps + 1, 0 if fine is None else len(fine)))  # the metric signals at steps 0 .. n_steps
+    reached = [0]
     current = [x]
     cursor = [0]
 
@@ -65,7 +66,8 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, plan: Sample
             stored["derivatives"].append(np.asarray(xdot).copy())
             cursor[0] += 1
         if fine is not None:
-            every.append((row if row is not None else np.asarray(sample(aux)))[fine])
+            every[n] = (row if row is not None else np.asarray(sample(aux)))[fine]
+            reached[0] = n + 1
 
     def advance(n0: int, n1: int, position: Position) -> None:
         x = current[0]
@@ -89,6 +91,6 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, plan: Sample
 
     n, interrupted = drive(advance, finish, n_steps, h, progress=progress, chunk=lambda n0: 100)
     times, outputs, states = resample(plan, h, *(np.asarray(stored[k]) for k in ("outputs", "states", "derivatives")))
-    every_t, every = (None, None) if fine is None else step_trace(plan, h, np.asarray(every).reshape(len(every), -1))
+    every_t, every = (None, None) if fine is None else step_trace(plan, h, every[:reached[0]])
     return Samples(times, outputs, states, interrupted, 4 * n + (1 if not interrupted else 0),
                    every_step_t=every_t, every_step=every)
