@@ -51,11 +51,14 @@ def best(run, repeat: int) -> float:
 
 
 def networks():
-    yield "quadrotor_paper (3 agents, 15 s)", (lambda T: paper.quadrotor_network(delay=T)), 15.0, "flat"
-    yield "quadrotor_paper (3 agents, 2 s)", (lambda T: paper.quadrotor_network(delay=T)), 2.0, "blocks"
+    """(name, build(T) -> (network, record), horizon, engine); the swarms keep what ``simulation.record = "auto"``
+    keeps: everything up to 100 agents, the summary beyond."""
+    yield "quadrotor_paper (3 agents, 15 s)", (lambda T: (paper.quadrotor_network(delay=T), None)), 15.0, "flat"
+    yield "quadrotor_paper (3 agents, 2 s)", (lambda T: (paper.quadrotor_network(delay=T), None)), 2.0, "blocks"
     for n in (100, 2000):
         def build(T, n=n):
-            return load_scenario("quadrotor_swarm", [f"agents={n}", f"delay.T={T}"]).build()
+            scenario = load_scenario("quadrotor_swarm", [f"agents={n}", f"delay.T={T}"])
+            return scenario.build(), scenario.record
         yield f"quadrotor_swarm ({n} agents, 2 s)", build, 2.0, "flat"
 
 
@@ -68,11 +71,11 @@ def main() -> None:
     for name, build, horizon, engine in networks():
         row = {"network": name, "engine": engine}
         for label, T in (("on", 0.5), ("between", 0.50037)):
-            network = build(T)
-            simulate(network, 0.02, engine=engine, output_step=0.01)  # compile, warm
+            network, record = build(T)
+            simulate(network, 0.02, engine=engine, output_step=0.01, record=record)  # compile, warm
 
-            def run(network=network, horizon=horizon, engine=engine):
-                return simulate(network, horizon, engine=engine, output_step=0.01)
+            def run(network=network, horizon=horizon, engine=engine, record=record):
+                return simulate(network, horizon, engine=engine, output_step=0.01, record=record)
 
             row[f"{label}_s"] = best(run, args.repeat)
             with without_trace():

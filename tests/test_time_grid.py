@@ -63,20 +63,28 @@ def test_a_scenario_whose_output_step_does_not_divide_the_horizon_is_bad_input()
 
 
 def test_the_output_stencils_keep_clear_of_the_kinks():
-    """A cubic through four steps never straddles a sum of delays (where the trajectories kink)."""
+    """A sample between steps takes its outputs from a cubic through four steps that straddles no sum of delays
+    (where the trajectories kink), its states from the Hermite cubic of its own step; the weights reproduce cubics."""
     grid = fixed_grid(2.0, 1e-3, [ODD_DELAY], 0.01)
     kinks = np.flatnonzero(kink_steps([round(ODD_DELAY / grid.h)], grid.n_steps))
     plan = grid.samples
     assert kinks.tolist()[:3] == [0, 501, 1002]
-    for k in np.flatnonzero(plan.theta > 0):
-        used = plan.steps[plan.stencil[k][plan.stencil[k] >= 0]]
-        assert not np.any((kinks > used[0]) & (kinks < used[-1])), (k, used)
-        assert used[0] <= plan.steps[plan.left[k]] < used[-1]
-    # and the weights reproduce cubics exactly
-    nodes = plan.steps[plan.stencil[7]] * grid.h
-    cubic = 1 + nodes - 2 * nodes**2 + 0.5 * nodes**3
-    t = plan.times[7]
-    assert plan.weights[7] @ cubic == pytest.approx(1 + t - 2 * t**2 + 0.5 * t**3, rel=1e-13)
+    between = np.flatnonzero(plan.theta > 0)
+    assert len(between) > 150
+    for k in between:
+        steps, weights = plan.weights_of(k)
+        n = int(np.floor(plan.times[k] / grid.h))
+        assert len(steps) == 4 and steps[0] <= n < n + 1 <= steps[-1], (k, steps)
+        assert not np.any((kinks > steps[0]) & (kinks < steps[-1])), (k, steps)
+        nodes = steps * grid.h
+        t = plan.times[k]
+        assert weights @ (1 + nodes - 2 * nodes**2 + 0.5 * nodes**3) == pytest.approx(1 + t - 2 * t**2 + 0.5 * t**3,
+                                                                                      rel=1e-12)
+        mine = (plan.sample == k) & (plan.output_weight == 0.0)
+        assert plan.step[mine].tolist() == [n, n + 1]  # the states: the Hermite cubic of the step
+    on = np.flatnonzero(plan.theta == 0)  # on a step: that step as it is
+    assert all(plan.weights_of(k)[1].tolist() == [1.0] for k in on)
+    assert np.all(np.diff(plan.step) >= 0)  # in the order the engines pass the steps
 
 
 # --------------------------------------------------------------------------- every engine on the exact grid
@@ -237,8 +245,8 @@ def test_the_adaptive_and_implicit_methods_keep_their_accepted_steps_for_the_met
 
 @needs_gcc
 def test_the_memory_estimate_counts_the_metric_signals_at_every_step(odd_network):
-    """The estimate of a run's metric trace is what the result holds (steps x (signals + time)), and the stored steps
-    a grid between the steps needs are counted besides the samples."""
+    """The estimate of a run's metric trace is what the result holds (steps x (signals + time)); a grid between the
+    steps needs no more than its samples (each step adds to them as it passes)."""
     from afsmc_blocks.engines.flat_model import FlatNetwork
     from afsmc_blocks.engines.kernel import KernelNetwork
     from afsmc_blocks.engines.memory import run_bytes
@@ -249,10 +257,9 @@ def test_the_memory_estimate_counts_the_metric_signals_at_every_step(odd_network
     grid = fixed_grid(0.5, 1e-3, model.delay, 0.01)
     result = simulate(odd_network, 0.5, engine="flat", backend="c", output_step=0.01)
     columns = len(KernelNetwork(model, grid.h, plan=plan).every_step_labels)
-    estimate = run_bytes(model, plan, len(result.t), stored_steps=len(grid.samples.steps),
-                         every_step=(grid.n_steps + 1, columns))
+    estimate = run_bytes(model, plan, len(result.t), every_step=(grid.n_steps + 1, columns))
     trace = result.every_step
     assert len(trace.t) == grid.n_steps + 1  # every step below the horizon, and the horizon
     assert estimate["metric signals at every step"] == trace.outputs.nbytes + trace.t.nbytes
-    assert estimate["stored steps"] == len(grid.samples.steps) * (plan.n_outputs + 1 + 2 * plan.n_states) * 8
-    assert len(grid.samples.steps) <= 4 * len(result.t)
+    assert estimate["outputs"] == result.outputs.nbytes + result.t.nbytes  # only the samples: nothing else is stored
+    assert estimate["states"] == result.states.nbytes

@@ -3,7 +3,7 @@
 The samples (:class:`Samples`) are on the output grid of :func:`~afsmc_blocks.engines.grid.output_times`,
 exactly ``0, output_step, ..., horizon`` whatever step the integration took (the fixed-step engines make
 the samples between their steps from the method's continuous extension,
-:func:`~afsmc_blocks.engines.grid.resample`); beside them, the metric signals at every integration step
+:class:`~afsmc_blocks.engines.grid.SamplePlan`); beside them, the metric signals at every integration step
 (:attr:`Samples.every_step`), on which the metrics are computed.
 
 An engine advances its integration in chunks (:func:`drive`); between chunks the progress bar

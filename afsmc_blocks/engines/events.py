@@ -85,7 +85,7 @@ def run_rk4_events(evaluate: Callable, clock: dict, record: Callable, events: Di
     """
     times, outs, states = [], [], []
     every_t, every = [], []
-    wanted = set(plan.steps.tolist())
+    wanted = set(plan.step.tolist())
     count = [0]
     stop: list[Termination | None] = [None]
     tol_t = 1e-9 * h

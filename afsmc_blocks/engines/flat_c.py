@@ -4,9 +4,9 @@ The same steps, stages, ring, samples and checks as the numpy backend
 (:mod:`afsmc_blocks.engines.flat_numpy`), in C generated from the same symbolic definitions
 (:mod:`afsmc_blocks.engines.kernel`), 100-1000 times faster. The run is called through
 :mod:`ctypes` in chunks of about 0.1 s (:func:`~afsmc_blocks.engines.driver.chunk_planner`), so the
-progress bar moves and Ctrl-C stops it between chunks with the finished samples kept. The kernel stores
-the steps the output grid is made from (:func:`~afsmc_blocks.engines.grid.resample`, the same arithmetic as
-the numpy backend) and the metric signals at every step.
+progress bar moves and Ctrl-C stops it between chunks with the finished samples kept. The kernel adds each
+step's contributions to the samples of the output grid (:class:`~afsmc_blocks.engines.grid.SamplePlan`, the
+same operations as the numpy backend) and keeps the metric signals at every step.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 from ..network import Network
 from .driver import Samples, chunk_planner, drive
 from .flat_model import FlatNetwork
-from .grid import delay_steps, fixed_grid, resample, step_trace
+from .grid import delay_steps, fixed_grid, step_trace
 from .kernel import P_DOUBLE, P_LONG, KernelNetwork
 from .memory import check_memory, run_bytes
 from .options import RunOptions, initial_vector
@@ -48,17 +48,15 @@ def run_flat_c(network: Network, t_final: float, options: RunOptions) -> Simulat
     grid = fixed_grid(t_final, options.dt, model.delay, options.output_step)
     X, _ = initial_vector(model.n_states, model.initial_state, options)
     plan = plan_record(model, options.record)
-    stored = len(grid.samples.steps)
+    count = len(grid.samples.times)
     ring_steps = delay_steps(model.delay, grid.h)
     bound = KernelNetwork(model, grid.h, ring_steps, plan, options.threads)
-    exact = grid.samples.exact  # then the stored steps are the samples
-    check_memory(run_bytes(model, plan, len(grid.samples.times), ring_steps=ring_steps,
-                           stored_steps=0 if exact else stored,
+    check_memory(run_bytes(model, plan, count, ring_steps=ring_steps,
                            every_step=(grid.n_steps + 1, len(bound.every_step_labels))), "this run")
     library = bound.kernel.library
-    t_out, y_out = np.zeros(stored), np.zeros((stored, plan.n_outputs))
-    x_out, d_out = np.zeros((stored, plan.n_states)), None if exact else np.zeros((stored, plan.n_states))
-    bound.store_at(grid.samples.steps, d_out)
+    t_out, y_out = np.zeros(count), np.zeros((count, plan.n_outputs))
+    x_out = np.zeros((count, plan.n_states))
+    bound.sample_on(grid.samples)
     bound.keep_every_step(grid.n_steps + 1)
     info = bound.info.ctypes.data_as(P_DOUBLE)
     code = library.afsmc_flat_start(ctypes.byref(bound.net), X.ctypes.data_as(P_DOUBLE), info)
@@ -88,8 +86,8 @@ def run_flat_c(network: Network, t_final: float, options: RunOptions) -> Simulat
     steps, interrupted = drive(lambda n0, n1, _: advance(n0, n1, False),
                                lambda: advance(grid.n_steps, grid.n_steps, True), grid.n_steps, grid.h,
                                progress=options.progress, chunk=chunk_planner(), position=KernelPosition())
-    k = bound.samples
-    times, outputs, states = resample(grid.samples, grid.h, y_out[:k], x_out[:k], None if exact else d_out[:k])
+    k = grid.samples.complete(bound.samples)
+    times, outputs, states = grid.samples.times[:k].copy(), y_out[:k], x_out[:k]
     every_t, every = (step_trace(grid.samples, grid.h, bound.every_step[:int(bound.progress[2])])
                       if bound.every_step_labels else (None, None))
     samples = Samples(times, outputs, states, interrupted, 4 * steps + (1 if not interrupted else 0),

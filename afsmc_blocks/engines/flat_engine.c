@@ -97,12 +97,13 @@ typedef struct {
     double *row;
     long threads;  /* threads of the loops (1: none) */
     unsigned char *flag;  /* (max(N, L, taps)) the checks' flag of each item of a parallel loop */
-    /* fixed step: the steps whose outputs, kept states and their derivatives are stored (ascending; engines/grid.py
-     * makes the output grid from them), d_out the derivatives' rows (n_store, n_rec_state; NULL when every sample is
-     * a step, and nothing is interpolated) */
-    long n_store;
-    const long *store_steps;
-    double *d_out;
+    /* fixed step: the contributions of the steps to the samples (engines/grid.py, SamplePlan), ordered by step:
+     * contribution c adds c_wy[c] * (the kept outputs of step c_step[c]) to the outputs of sample c_sample[c], and
+     * c_wx[c] * (its kept states) + c_wf[c] * (their derivatives) to its states; tmp_y, tmp_x hold the step's row */
+    long n_contrib;
+    const long *c_step, *c_sample;
+    const double *c_wy, *c_wx, *c_wf;
+    double *tmp_y, *tmp_x;
     /* the metric signals kept at every step (engines/record.py): the outputs at fine_cols of the full row (in row,
      * which is then full size), then with fine_summary the summary's sync_error and tracking_error (from scratch,
      * 3n + 4 values) and d(E^2)/dt; f_out (steps + 1, n_fine + 3 fine_summary), progress[2] its rows; NULL: none */
@@ -341,21 +342,28 @@ static void store_fine(Net *net, double t, long *progress) {
     progress[2]++;
 }
 
-/* At stage 0 of `step` (state x, derivative dx): the stored step when it is the next of store_steps, the metric
- * signals at every step. */
+/* At stage 0 of `step` (state x, derivative dx): its contributions to the samples (progress[1] counts those added;
+ * the operations of engines/grid.py's SampleSum, in its order), and the metric signals at every step. */
 static void keep_step(Net *net, long step, double t, const double *x, const double *dx, double *t_out, double *y_out,
                       long n_out, double *x_out, long *progress) {
-    long r = progress[1];
-    if (r < net->n_store && net->store_steps[r] == step) {
-        t_out[r] = t;
-        store(net, x, y_out + r * n_out, x_out + r * net->n_rec_state);
-        double *d = net->d_out ? net->d_out + r * net->n_rec_state : 0;  /* NULL: every sample is a step */
-        if (d && net->rec_state == 0) {
-            for (long k = 0; k < net->n_state; k++) d[k] = dx[k];
-        } else if (d) {
-            for (long k = 0; k < net->n_rec_state; k++) d[k] = dx[net->rec_state[k]];
+    long c = progress[1];
+    (void)t_out;
+    if (c < net->n_contrib && net->c_step[c] == step) {
+        const long S = net->n_rec_state;
+        store(net, x, net->tmp_y, net->tmp_x);
+        for (; c < net->n_contrib && net->c_step[c] == step; c++) {
+            double *y = y_out + net->c_sample[c] * n_out, *xo = x_out + net->c_sample[c] * S;
+            const double wy = net->c_wy[c], wx = net->c_wx[c], wf = net->c_wf[c];
+            if (wy != 0.0)
+                for (long k = 0; k < n_out; k++) y[k] += wy * net->tmp_y[k];
+            if (wf != 0.0) {
+                for (long k = 0; k < S; k++)
+                    xo[k] += wx * net->tmp_x[k] + wf * (net->rec_state ? dx[net->rec_state[k]] : dx[k]);
+            } else if (wx != 0.0) {
+                for (long k = 0; k < S; k++) xo[k] += wx * net->tmp_x[k];
+            }
         }
-        progress[1] = r + 1;
+        progress[1] = c;
     }
     store_fine(net, t, progress);
 }

@@ -11,7 +11,7 @@ whatever step the integration takes; ``horizon / output_step`` must be a whole n
 the samples are every integration step below the horizon, then the horizon.
 
 When a sample time is not a step of the fixed-step grid, the sample comes from the method's
-continuous extension (:class:`SamplePlan`, :func:`resample`), not from the nearest step:
+continuous extension (:class:`SamplePlan`, :class:`SampleSum`), not from the nearest step:
 
 * the **states** from the cubic Hermite interpolant of the step that contains it, through the
   states at both ends and their derivatives (the first RK4 stage of each step is ``f(t_n, x_n)``):
@@ -40,7 +40,7 @@ import numpy as np
 from ..errors import DelayError
 
 __all__ = ["check_horizon", "delay_step", "delay_steps", "output_times", "kink_steps", "SamplePlan", "FixedGrid",
-           "fixed_grid", "resample", "step_trace", "hermite"]
+           "fixed_grid", "SampleSum", "step_trace", "hermite"]
 
 
 def check_horizon(t_final: float, dt: float) -> None:
@@ -232,47 +232,119 @@ def kink_steps(delay_steps_: Iterable[int], n_steps: int, depth: int = KINK_DEPT
 
 @dataclass(frozen=True)
 class SamplePlan:
-    """How the samples of a fixed-step run are made from the steps it stores.
+    """How the samples of a fixed-step run are made from its steps: each sample is a weighted sum of the outputs,
+    states and state derivatives of a few steps (its *contributions*), which an engine adds up as it passes them.
+
+    For a sample on a step the single contribution takes that step as it is; for one at ``t_n + theta h`` the
+    outputs' cubic contributes through the Lagrange weights of its stencil and the states' Hermite cubic through
+    ``x_n``, ``h f_n``, ``x_{n+1}`` and ``h f_{n+1}``. Nothing is stored but the samples themselves.
 
     Attributes
     ----------
     times : ndarray, shape (K,)
         The output grid (:func:`output_times`).
-    steps : ndarray of int, shape (R,)
-        The steps whose values (outputs, states, state derivatives) the run stores, ascending.
-    left : ndarray of int, shape (K,)
-        Each sample's step ``n`` with ``t_n <= t < t_{n+1}``, as a position in :attr:`steps`.
     theta : ndarray, shape (K,)
-        ``(t - t_n) / h``; 0 for a sample on a step (it takes that step as it is).
-    stencil : ndarray of int, shape (K, 4)
-        The positions in :attr:`steps` of the steps each sample's output cubic goes through (-1: unused, for a
-        stencil shortened by kinks).
-    weights : ndarray, shape (K, 4)
-        The Lagrange weights of the stencil at the sample.
+        Each sample's position in its step, ``(t - t_n) / h``; 0 on a step.
+    step, sample : ndarray of int, shape (C,)
+        Each contribution's step and the sample it adds to, ordered by step.
+    output_weight, state_weight, slope_weight : ndarray, shape (C,)
+        What it adds: ``output_weight * y(t_step)`` to the sample's outputs, ``state_weight * x(t_step)
+        + slope_weight * f(t_step, x)`` to its states (``slope_weight`` includes the step ``h``).
     """
 
     times: np.ndarray
-    steps: np.ndarray
-    left: np.ndarray
     theta: np.ndarray
-    stencil: np.ndarray
-    weights: np.ndarray
+    step: np.ndarray
+    sample: np.ndarray
+    output_weight: np.ndarray
+    state_weight: np.ndarray
+    slope_weight: np.ndarray
 
     @property
     def exact(self) -> bool:
         """True when every sample is on a step (nothing is interpolated)."""
         return not np.any(self.theta)
 
-    def rows_until(self, stored: int) -> int:
-        """How many samples are complete when the first ``stored`` steps of :attr:`steps` are stored.
+    def complete(self, added: int) -> int:
+        """How many samples are whole once the first ``added`` contributions are added.
 
         Parameters
         ----------
-        stored : int
-            Stored steps.
+        added : int
+            Contributions added (in the order of :attr:`step`).
         """
-        need = np.where(self.theta > 0, np.maximum(self.left + 1, self.stencil.max(axis=1)), self.left)
-        return int(np.searchsorted(np.maximum.accumulate(need), stored, side="left"))
+        last = np.zeros(len(self.times), dtype=int)
+        np.maximum.at(last, self.sample, np.arange(len(self.step)))
+        return int(np.searchsorted(np.maximum.accumulate(last), added, side="left"))
+
+    def weights_of(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """The steps and the output weights of sample ``k``.
+
+        Parameters
+        ----------
+        k : int
+            The sample.
+        """
+        mine = (self.sample == k) & (self.output_weight != 0.0)
+        return self.step[mine], self.output_weight[mine]
+
+
+class SampleSum:
+    """The samples of a run as the engine passes its steps: the contributions of :class:`SamplePlan` added in order
+    (the Python engines; the C kernel adds them the same way, with the same operations).
+
+    Parameters
+    ----------
+    plan : SamplePlan
+    """
+
+    def __init__(self, plan: SamplePlan):
+        self.plan = plan
+        self.added = 0
+        self.outputs: np.ndarray | None = None
+        self.states: np.ndarray | None = None
+
+    def wants(self, n: int) -> bool:
+        """True when step ``n`` contributes to a sample (it is the next one that does).
+
+        Parameters
+        ----------
+        n : int
+        """
+        return self.added < len(self.plan.step) and self.plan.step[self.added] == n
+
+    def add(self, n: int, outputs: np.ndarray, state: np.ndarray, slope: np.ndarray) -> None:
+        """Add what step ``n`` contributes.
+
+        Parameters
+        ----------
+        n : int
+            The step (:meth:`wants` it).
+        outputs, state, slope : ndarray
+            The outputs, the state and its derivative at ``t_n``.
+        """
+        plan = self.plan
+        if self.outputs is None:
+            self.outputs = np.zeros((len(plan.times), len(outputs)))
+            self.states = np.zeros((len(plan.times), len(state)))
+        c = self.added
+        while c < len(plan.step) and plan.step[c] == n:
+            k, wy, wx, wf = plan.sample[c], plan.output_weight[c], plan.state_weight[c], plan.slope_weight[c]
+            if wy != 0.0:
+                self.outputs[k] += wy * outputs
+            if wf != 0.0:
+                self.states[k] += wx * state + wf * slope
+            elif wx != 0.0:
+                self.states[k] += wx * state
+            c += 1
+        self.added = c
+
+    def result(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The times, outputs and states of the samples that are whole."""
+        count = self.plan.complete(self.added)
+        if self.outputs is None:
+            return self.plan.times[:0].copy(), np.zeros((0, 0)), np.zeros((0, 0))
+        return self.plan.times[:count].copy(), self.outputs[:count], self.states[:count]
 
 
 #: The output stencils in the order they are tried: (points, first point relative to the step ``n`` with
@@ -306,8 +378,6 @@ def _plan(times: np.ndarray, h: float, n_steps: int, kinks: np.ndarray) -> Sampl
     offsets = np.arange(4)
     points = first[:, None] + offsets  # (K, 4), the unused ones masked below
     used = offsets < size[:, None]
-    steps = np.unique(points[used])
-    stencil = np.where(used, np.searchsorted(steps, np.where(used, points, 0)), -1)
     nodes = (points - left[:, None]).astype(float)
     weights = np.zeros((K, 4))
     for j in range(4):  # Lagrange: prod over the other used nodes of (theta - x_m) / (x_j - x_m)
@@ -318,8 +388,21 @@ def _plan(times: np.ndarray, h: float, n_steps: int, kinks: np.ndarray) -> Sampl
                 factor = (theta - nodes[:, m]) / np.where(other, nodes[:, j] - nodes[:, m], 1.0)
                 w = np.where(other, w * factor, w)
         weights[:, j] = w
-    return SamplePlan(times=times, steps=steps, left=np.searchsorted(steps, left), theta=theta, stencil=stencil,
-                      weights=weights)
+    samples = np.arange(K)
+    t2, t3 = theta * theta, theta * theta * theta
+    on = theta == 0.0
+    # outputs: the stencil; states: the Hermite cubic through the step's ends (x_n and h f_n, x_{n+1} and h f_{n+1})
+    outputs = weights[used]
+    parts = [(points[used], np.repeat(samples, used.sum(axis=1)), outputs, np.zeros_like(outputs),
+              np.zeros_like(outputs)),
+             (left, samples, np.zeros(K), np.where(on, 1.0, 2 * t3 - 3 * t2 + 1),
+              np.where(on, 0.0, (t3 - 2 * t2 + theta) * h)),
+             (left[~on] + 1, samples[~on], np.zeros((~on).sum()), (-2 * t3 + 3 * t2)[~on], ((t3 - t2) * h)[~on])]
+    step, sample, wy, wx, wf = (np.concatenate([part[i] for part in parts]) for i in range(5))
+    order = np.lexsort((np.concatenate([np.full(len(part[0]), rank) for rank, part in enumerate(parts)]), sample,
+                        step))
+    return SamplePlan(times=times, theta=theta, step=step[order].astype(int), sample=sample[order].astype(int),
+                      output_weight=wy[order], state_weight=wx[order], slope_weight=wf[order])
 
 
 @dataclass(frozen=True)
@@ -405,47 +488,6 @@ def hermite(xa: np.ndarray, fa: np.ndarray, xb: np.ndarray, fb: np.ndarray, h: f
             + (t3 - t2) * h * fb)
 
 
-def resample(plan: SamplePlan, h: float, outputs: np.ndarray, states: np.ndarray,
-             derivatives: np.ndarray, count: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The samples of the output grid from the values a fixed-step run stored at :attr:`SamplePlan.steps`.
-
-    Parameters
-    ----------
-    plan : SamplePlan
-    h : float
-        The step.
-    outputs, states, derivatives : ndarray, shape (R, ...)
-        Outputs, states and the states' derivatives at the stored steps (the first ``R`` of them); the
-        derivatives may be None when :attr:`SamplePlan.exact`.
-    count : int, optional
-        Samples to make (default: all that the stored steps complete, :meth:`SamplePlan.rows_until`).
-
-    Returns
-    -------
-    times, outputs, states : ndarray
-        On the output grid (the first ``count`` samples).
-    """
-    count = plan.rows_until(len(outputs)) if count is None else count
-    if plan.exact:  # every sample is a stored step
-        return plan.times[:count].copy(), np.asarray(outputs)[:count], np.asarray(states)[:count]
-    theta, left = plan.theta[:count], plan.left[:count]
-    outputs, states = np.asarray(outputs), np.asarray(states)
-    y = outputs[left].copy() if count else outputs[:0].copy()
-    x = states[left].copy() if count else states[:0].copy()
-    between = np.flatnonzero(theta > 0)
-    if between.size:
-        right = left[between] + 1
-        x[between] = hermite(states[left[between]], derivatives[left[between]], states[right],
-                             derivatives[right], h, theta[between])
-        stencil, weights = plan.stencil[between], plan.weights[between]
-        acc = np.zeros((len(between), outputs.shape[1]))
-        for j in range(4):
-            used = stencil[:, j] >= 0
-            acc[used] += weights[used, j, None] * outputs[stencil[used, j]]
-        y[between] = acc
-    return plan.times[:count].copy(), y, x
-
-
 def step_trace(plan: SamplePlan, h: float, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The metric signals at every step below the horizon and at the horizon, from their values at every step.
 
@@ -467,16 +509,10 @@ def step_trace(plan: SamplePlan, h: float, rows: np.ndarray) -> tuple[np.ndarray
     t_final = float(plan.times[-1])
     times = np.arange(len(rows)) * h
     below = int(np.searchsorted(times, t_final - ON_GRID * h, side="left"))
-    last = len(plan.times) - 1
-    steps = plan.steps
-    if plan.theta[last] == 0.0:
-        needed = [int(steps[plan.left[last]])]
-        weights = [1.0]
-    else:
-        used = plan.stencil[last] >= 0
-        needed = steps[plan.stencil[last][used]].tolist()
-        weights = plan.weights[last][used].tolist()
-    if max(needed) >= len(rows):  # stopped before the horizon
+    steps, weights = plan.weights_of(len(plan.times) - 1)
+    if steps.max() >= len(rows):  # stopped before the horizon
         return times[:below], rows[:below]
-    value = sum(w * rows[n] for w, n in zip(weights, needed))
+    value = np.zeros(rows.shape[1])
+    for n, w in zip(steps.tolist(), weights.tolist()):  # in the order the engines add them
+        value += w * rows[n]
     return np.concatenate([times[:below], [t_final]]), np.vstack([rows[:below], value[None, :]])

@@ -317,7 +317,8 @@ class _Net(ctypes.Structure):
                 *[(k, ctypes.c_long) for k in ("n_out_full", "n_rec_out", "n_rec_state", "summary")],
                 *[(k, P_LONG) for k in ("rec_out", "rec_state")],
                 ("row", P_DOUBLE), ("threads", ctypes.c_long), ("flag", ctypes.c_void_p),
-                ("n_store", ctypes.c_long), ("store_steps", P_LONG), ("d_out", P_DOUBLE),
+                ("n_contrib", ctypes.c_long), ("c_step", P_LONG), ("c_sample", P_LONG),
+                *[(k, P_DOUBLE) for k in ("c_wy", "c_wx", "c_wf", "tmp_y", "tmp_x")],
                 *[(k, ctypes.c_long) for k in ("n_fine", "fine_summary", "f_cap")], ("fine_cols", P_LONG),
                 *[(k, P_DOUBLE) for k in ("f_out", "scratch", "f_t")]]
 
@@ -493,20 +494,27 @@ class KernelNetwork:
         for k, name in enumerate(("k1", "k2", "k3", "k4", "xs")):
             setattr(self.net, name, self.stages[k].ctypes.data_as(P_DOUBLE))
 
-    def store_at(self, steps: np.ndarray, derivatives: np.ndarray | None) -> None:
-        """Store the outputs, kept states and their derivatives at ``steps`` (fixed step; ascending).
+    def sample_on(self, plan) -> None:
+        """Make the samples of ``plan`` (fixed step): each step adds its contributions to them.
 
         Parameters
         ----------
-        steps : ndarray of int
-            The steps (:attr:`~afsmc_blocks.engines.grid.SamplePlan.steps`).
-        derivatives : ndarray, shape (len(steps), kept states), or None
-            Where the derivatives go (the caller's, kept alive by it); None: not needed (every sample is a step).
+        plan : SamplePlan
+            The output grid (:class:`~afsmc_blocks.engines.grid.SamplePlan`); the sample rows the kernel adds to
+            are the caller's, zeroed.
         """
-        self.store_steps = np.ascontiguousarray(steps, dtype=LONG)
-        self.net.n_store = len(self.store_steps)
-        self.net.store_steps = self.store_steps.ctypes.data_as(P_LONG)
-        self.net.d_out = None if derivatives is None else derivatives.ctypes.data_as(P_DOUBLE)
+        self.contributions = {name: np.ascontiguousarray(getattr(plan, name), dtype=LONG if name in ("step", "sample")
+                                                         else float)
+                              for name in ("step", "sample", "output_weight", "state_weight", "slope_weight")}
+        self.net.n_contrib = len(plan.step)
+        for name, field in (("step", "c_step"), ("sample", "c_sample")):
+            setattr(self.net, field, self.contributions[name].ctypes.data_as(P_LONG))
+        for name, field in (("output_weight", "c_wy"), ("state_weight", "c_wx"), ("slope_weight", "c_wf")):
+            setattr(self.net, field, self.contributions[name].ctypes.data_as(P_DOUBLE))
+        self.step_row = np.zeros(max(self.plan.n_outputs, 1))
+        self.step_state = np.zeros(max(self.plan.n_states, 1))
+        self.net.tmp_y = self.step_row.ctypes.data_as(P_DOUBLE)
+        self.net.tmp_x = self.step_state.ctypes.data_as(P_DOUBLE)
 
     def keep_every_step(self, rows: int, times: bool = False) -> None:
         """Room for ``rows`` rows of the metric signals (:attr:`every_step`), the rows written so far kept.

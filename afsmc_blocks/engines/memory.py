@@ -63,7 +63,7 @@ def format_bytes(size: float) -> str:
 
 
 def run_bytes(model, plan, samples: int, *, ring_steps=None, method: str | None = None,
-              stored_steps: int = 0, every_step: tuple[int, int] = (0, 0)) -> MemoryEstimate:
+              every_step: tuple[int, int] = (0, 0)) -> MemoryEstimate:
     """The memory of a flat-engine run in the compiled kernel.
 
     Parameters
@@ -77,8 +77,6 @@ def run_bytes(model, plan, samples: int, *, ring_steps=None, method: str | None 
         Each link's delay in steps (fixed-step RK4: the exact-delay ring).
     method : str, optional
         An adaptive method (``bs23``, ``dopri5``): its stages, taps and history instead of the ring.
-    stored_steps : int, optional
-        Steps a fixed-step run stores to make its samples from (outputs, states and their derivatives).
     every_step : (int, int), optional
         Rows and columns of the metric signals kept at every step (its first block for an adaptive method).
 
@@ -90,7 +88,6 @@ def run_bytes(model, plan, samples: int, *, ring_steps=None, method: str | None 
     m = int(model.measured.max(initial=0))
     estimate = MemoryEstimate(outputs=samples * (plan.n_outputs + 1) * _DOUBLE,
                               states=samples * plan.n_states * _DOUBLE)
-    estimate["stored steps"] = stored_steps * (plan.n_outputs + 1 + 2 * plan.n_states) * _DOUBLE
     rows, columns = every_step
     estimate["metric signals at every step"] = rows * (columns + 1) * _DOUBLE
     work = 22 * n + 3 * n * n + m + 18  # the per-agent work row of flat_engine.c (its functions of the state: <= 16)

@@ -2,7 +2,7 @@
 
 The C kernel and the FMUs run the same scheme from one C header (``fmus/afsmc_rk4.h``), with the
 same order of operations, so their results agree with these to rounding. The samples are made on the
-output grid from the steps the run stores (:func:`~afsmc_blocks.engines.grid.resample`: the Hermite
+output grid as the run passes the steps (:class:`~afsmc_blocks.engines.grid.SampleSum`: the Hermite
 interpolant of the states, the cubic through four steps of the outputs); the metric signals are kept at
 every step besides (:attr:`~afsmc_blocks.engines.driver.Samples.every_step`).
 """
@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .driver import Position, Samples, drive
-from .grid import SamplePlan, resample, step_trace
+from .grid import SamplePlan, SampleSum, step_trace
 
 __all__ = ["run_rk4"]
 
@@ -35,8 +35,7 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, plan: Sample
     n_steps : int
         Number of steps.
     plan : SamplePlan
-        The output grid and the steps whose outputs, states and derivatives (from the stage-0 ``aux`` and
-        ``xdot``) make it.
+        The output grid and what each step contributes to it (from the stage-0 ``aux`` and ``xdot``).
     sample : callable
         ``sample(aux) -> outputs`` of a stored step.
     check : callable
@@ -50,21 +49,16 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, plan: Sample
     -------
     Samples
     """
-    stored = {"outputs": [], "states": [], "derivatives": []}
-    wanted = plan.steps
+    samples = SampleSum(plan)
     every = np.empty((n_steps + 1, 0 if fine is None else len(fine)))  # the metric signals at steps 0 .. n_steps
     reached = [0]
     current = [x]
-    cursor = [0]
 
     def keep(n: int, t: float, x: np.ndarray, xdot: np.ndarray, aux) -> None:
         row = None
-        if cursor[0] < len(wanted) and wanted[cursor[0]] == n:
+        if samples.wants(n):
             row = np.asarray(sample(aux))
-            stored["outputs"].append(row)
-            stored["states"].append(x.copy())
-            stored["derivatives"].append(np.asarray(xdot).copy())
-            cursor[0] += 1
+            samples.add(n, row, x, np.asarray(xdot))
         if fine is not None:
             every[n] = (row if row is not None else np.asarray(sample(aux)))[fine]
             reached[0] = n + 1
@@ -90,7 +84,7 @@ def run_rk4(stage: Callable, x: np.ndarray, h: float, n_steps: int, plan: Sample
         keep(n_steps, n_steps * h, x, xdot, aux)
 
     n, interrupted = drive(advance, finish, n_steps, h, progress=progress, chunk=lambda n0: 100)
-    times, outputs, states = resample(plan, h, *(np.asarray(stored[k]) for k in ("outputs", "states", "derivatives")))
+    times, outputs, states = samples.result()
     every_t, every = (None, None) if fine is None else step_trace(plan, h, every[:reached[0]])
     return Samples(times, outputs, states, interrupted, 4 * n + (1 if not interrupted else 0),
                    every_step_t=every_t, every_step=every)
