@@ -104,11 +104,11 @@ typedef struct {
     const long *c_step, *c_sample;
     const double *c_wy, *c_wx, *c_wf;
     double *tmp_y, *tmp_x;
-    /* the metric signals kept at every step (engines/record.py): the outputs at fine_cols of the full row (in row,
-     * which is then full size), then with fine_summary the summary's sync_error and tracking_error (from scratch,
+    /* the metric signals kept at every step (engines/record.py): x1 and x2 (the first 2n of the cascaded state in
+     * the work row) of the agent rows fine_rows (n_fine = 2n x their number), then with fine_summary the summary's sync_error and tracking_error (from scratch,
      * 3n + 4 values) and d(E^2)/dt; f_out (steps + 1, n_fine + 3 fine_summary), progress[2] its rows; NULL: none */
     long n_fine, fine_summary, f_cap;
-    const long *fine_cols;
+    const long *fine_rows;
     double *f_out, *scratch;
     double *f_t;  /* the time of each metric row (the adaptive methods' accepted steps; NULL: the fixed steps) */
 } Net;
@@ -323,8 +323,11 @@ static void store_fine(Net *net, double t, long *progress) {
     if (net->f_t) net->f_t[progress[2]] = t;
     double *out = net->f_out + progress[2] * (net->n_fine + 3 * net->fine_summary);
     if (net->n_fine > 0) {
-        sample(net, net->row);
-        for (long k = 0; k < net->n_fine; k++) out[k] = net->row[net->fine_cols[k]];
+        const long width = 2 * net->n, agents = net->n_fine / width;
+        for (long q = 0; q < agents; q++) {
+            const double *a = net->work + net->fine_rows[q] * net->ws + net->w_x;
+            for (long k = 0; k < width; k++) out[q * width + k] = a[k];
+        }
     }
     if (net->fine_summary) {
         const long n = net->n;

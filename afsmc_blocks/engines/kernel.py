@@ -319,7 +319,7 @@ class _Net(ctypes.Structure):
                 ("row", P_DOUBLE), ("threads", ctypes.c_long), ("flag", ctypes.c_void_p),
                 ("n_contrib", ctypes.c_long), ("c_step", P_LONG), ("c_sample", P_LONG),
                 *[(k, P_DOUBLE) for k in ("c_wy", "c_wx", "c_wf", "tmp_y", "tmp_x")],
-                *[(k, ctypes.c_long) for k in ("n_fine", "fine_summary", "f_cap")], ("fine_cols", P_LONG),
+                *[(k, ctypes.c_long) for k in ("n_fine", "fine_summary", "f_cap")], ("fine_rows", P_LONG),
                 *[(k, P_DOUBLE) for k in ("f_out", "scratch", "f_t")]]
 
 
@@ -461,10 +461,14 @@ class KernelNetwork:
         self.rec_out = np.ascontiguousarray(plan.output_columns if picked else np.zeros(1), dtype=LONG)
         self.rec_state = np.ascontiguousarray(plan.state_columns if plan.state_columns is not None else np.zeros(1),
                                               dtype=LONG)
-        fine, fine_labels = every_step_columns(model.output_labels, metric_agents(plan.record, N))
-        self.fine_cols = np.ascontiguousarray(fine if len(fine) else np.zeros(1), dtype=LONG)
+        agents = metric_agents(plan.record, N)
+        fine, fine_labels = every_step_columns(model.output_labels, agents)
+        if len(fine) != 2 * n * len(agents):
+            raise CompiledBackendError("every agent of the compiled backend has outputs x1 and x2 (build_network's "
+                                       "layout)")
+        self.fine_rows = np.ascontiguousarray(np.asarray(agents, dtype=LONG) - 1 if agents else np.zeros(1), dtype=LONG)
         self.every_step_labels = fine_labels + (list(EVERY_STEP_SUMMARY) if plan.n_summary else [])
-        self.row = np.zeros(model.n_outputs if picked or len(fine) else 1)
+        self.row = np.zeros(model.n_outputs if picked else 1)
         self.scratch = np.zeros(3 * n + 4)
         self.net.n_out_full, self.net.summary = model.n_outputs, int(plan.n_summary > 0)
         self.net.n_rec_out = plan.n_outputs - plan.n_summary
@@ -473,7 +477,7 @@ class KernelNetwork:
         self.net.rec_state = self.rec_state.ctypes.data_as(P_LONG) if plan.state_columns is not None else None
         self.net.row = self.row.ctypes.data_as(P_DOUBLE)
         self.net.n_fine, self.net.fine_summary = len(fine), int(plan.n_summary > 0)
-        self.net.fine_cols = self.fine_cols.ctypes.data_as(P_LONG)
+        self.net.fine_rows = self.fine_rows.ctypes.data_as(P_LONG)
         self.net.scratch = self.scratch.ctypes.data_as(P_DOUBLE)
         self.every_step = np.zeros((0, len(self.every_step_labels)))
         self.every_step_t = np.zeros(0)
