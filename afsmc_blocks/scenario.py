@@ -39,6 +39,7 @@ import copy
 import dataclasses
 import difflib
 import inspect
+import math
 import re
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
@@ -51,7 +52,7 @@ import numpy as np
 from .controllers import ADAPTIVE_SIGNS, PHI_MODES, VARIANTS, AFSMCLaw, ControllerSettings, initial_controller_state
 from .defaults import DELAY, DT, HORIZON, OUTPUT_STEP, RECORD_ALL_AGENTS
 from .engines import METHODS, auto_engine, engine_names
-from .engines.grid import delay_step
+from .engines.grid import delay_step, output_times
 from .engines.record import RECORD_WORDS, Record
 from .errors import AFSMCError, SingularPhiError
 from .fuzzy import gaussian_basis
@@ -560,12 +561,17 @@ def parse_scenario(data: Mapping, source: str = "<scenario>") -> Scenario:
     if output_step < dt:
         raise _fail(source, "simulation.output_step", f"must be >= dt ({dt}), got {output_step}")
     stated = isinstance(data.get("simulation"), Mapping) and "output_step" in data["simulation"]
-    if output_step > horizon and not stated:  # the default spacing, on a horizon shorter than it: start and end
-        output_step = max(horizon, dt)
+    if not stated:  # the default spacing: the largest one up to it that divides the horizon (the start and the end
+        # on a horizon shorter than it)
+        output_step = horizon / max(1, math.ceil(horizon / output_step - 1e-9))
     elif output_step > horizon:
         raise _fail(source, "simulation.output_step", f"{output_step} s is longer than the horizon "
                                                       f"simulation.horizon = {horizon} s: there would be no sample "
                                                       "between the start and the end; make it at most the horizon")
+    try:
+        output_times(horizon, output_step)  # the output grid is exactly 0, output_step, ..., horizon
+    except ValueError as exc:
+        raise _fail(source, "simulation.output_step", str(exc)) from None
     engine = _choice(source, "simulation.engine", sim["engine"], ENGINES)
     method = _choice(source, "simulation.method", sim["method"], METHODS)
     warnings = _check_delays(source, delay, horizon, dt, method, engine)

@@ -92,9 +92,11 @@ MEANINGS: dict[str, str] = {
     "simulation.horizon": "Simulated time in seconds.",
     "simulation.dt": "Largest integration step in seconds; the fixed step used divides every delay. With an "
                      "adaptive method: the first step tried.",
-    "simulation.output_step": "Spacing of the recorded samples in seconds (at least ``dt``, at most the horizon; "
-                              "left out on a horizon shorter than its default, the samples are the start and "
-                              "the end).",
+    "simulation.output_step": ("Spacing of the recorded samples in seconds (it divides the horizon, at most the "
+                               "horizon): the samples are exactly 0, output_step, ..., horizon whatever the "
+                               "integration step. Left out: the default, or the largest spacing below it that "
+                               "divides the horizon. The metrics do not depend on it (they are computed on every "
+                               "step)."),
     "simulation.engine": "``auto`` (the flat engine for every network, in C when gcc is there; the block engine for "
                          "the implicit methods), ``blocks`` (the python-control diagram block by block, the "
                          "reference), ``flat`` (one vectorised right-hand side) or ``fmu`` (every agent co-simulated "

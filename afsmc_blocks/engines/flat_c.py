@@ -4,7 +4,9 @@ The same steps, stages, ring, samples and checks as the numpy backend
 (:mod:`afsmc_blocks.engines.flat_numpy`), in C generated from the same symbolic definitions
 (:mod:`afsmc_blocks.engines.kernel`), 100-1000 times faster. The run is called through
 :mod:`ctypes` in chunks of about 0.1 s (:func:`~afsmc_blocks.engines.driver.chunk_planner`), so the
-progress bar moves and Ctrl-C stops it between chunks with the finished samples kept.
+progress bar moves and Ctrl-C stops it between chunks with the finished samples kept. The kernel adds each
+step's contributions to the samples of the output grid (:class:`~afsmc_blocks.engines.grid.SamplePlan`, the
+same operations as the numpy backend) and keeps the metric signals at every step.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ from ..errors import SimulationDivergedError
 from ..network import Network
 from .driver import Samples, chunk_planner, drive
 from .flat_model import FlatNetwork
-from .grid import delay_steps, fixed_grid
+from .grid import delay_steps, fixed_grid, step_trace
 from .kernel import P_DOUBLE, P_LONG, KernelNetwork
 from .memory import check_memory, run_bytes
 from .options import RunOptions, initial_vector
@@ -47,12 +49,16 @@ def run_flat_c(network: Network, t_final: float, options: RunOptions) -> Simulat
     grid = fixed_grid(t_final, options.dt, model.delay, options.output_step)
     X, _ = initial_vector(model.n_states, model.initial_state, options)
     plan = plan_record(model, options.record)
-    count = len(range(0, grid.n_steps, grid.stride)) + 1
-    check_memory(run_bytes(model, plan, count, ring_steps=delay_steps(model.delay, grid.h)), "this run")
-    bound = KernelNetwork(model, grid.h, grid.stride, delay_steps(model.delay, grid.h), plan, options.threads)
+    count = len(grid.samples.times)
+    ring_steps = delay_steps(model.delay, grid.h)
+    bound = KernelNetwork(model, grid.h, ring_steps, plan, options.threads)
+    check_memory(run_bytes(model, plan, count, ring_steps=ring_steps,
+                           every_step=(grid.n_steps + 1, len(bound.every_step_labels))), "this run")
     library = bound.kernel.library
     t_out, y_out = np.zeros(count), np.zeros((count, plan.n_outputs))
     x_out = np.zeros((count, plan.n_states))
+    bound.sample_on(grid.samples)
+    bound.keep_every_step(grid.n_steps + 1)
     info = bound.info.ctypes.data_as(P_DOUBLE)
     code = library.afsmc_flat_start(ctypes.byref(bound.net), X.ctypes.data_as(P_DOUBLE), info)
     if code:  # the t = 0 packets fill the ring (docs/theory.md §10: the pre-history is P(0))
@@ -85,8 +91,12 @@ def run_flat_c(network: Network, t_final: float, options: RunOptions) -> Simulat
                                    progress=options.progress, chunk=chunk_planner(), position=KernelPosition())
     except SimulationDivergedError as exc:  # the samples so far go with it (Samples.result)
         diverged, steps, interrupted = exc, int(bound.progress[0]), False
-    k = bound.samples
-    samples = Samples(t_out[:k], y_out[:k], x_out[:k], interrupted, 4 * steps + (1 if not interrupted else 0),
-                      diverged=diverged)
-    return samples.result(plan.output_labels, plan.state_labels, grid.h, rhs_evaluations=samples.evaluations + 1,
-                          history_bytes=bound.history_bytes, backend="c", engine="flat")
+    k = grid.samples.complete(bound.samples)
+    times, outputs, states = grid.samples.times[:k].copy(), y_out[:k], x_out[:k]
+    every_t, every = (step_trace(grid.samples, grid.h, bound.every_step[:int(bound.progress[2])])
+                      if bound.every_step_labels and diverged is None else (None, None))
+    samples = Samples(times, outputs, states, interrupted, 4 * steps + (1 if not interrupted else 0),
+                      diverged=diverged, every_step_t=every_t, every_step=every)
+    return samples.result(plan.output_labels, plan.state_labels, grid.h, bound.every_step_labels or None,
+                          rhs_evaluations=samples.evaluations + 1, history_bytes=bound.history_bytes, backend="c",
+                          engine="flat")

@@ -73,7 +73,7 @@ AFSMC_KINDS
 
 /* The network, laid out by kernel.py (ctypes structure _Net there, field by field). */
 typedef struct {
-    long N, L, n, n_state, n_senders, ring_len, stride, ws;
+    long N, L, n, n_state, n_senders, ring_len, ws;
     double h;
     const long *kind, *z_off, *c_off, *out_off, *prm_off;  /* per agent (0-based row) */
     const long *order, *group_ptr;  /* agents in evaluation order; group g is order[group_ptr[g] .. group_ptr[g + 1]) */
@@ -97,6 +97,20 @@ typedef struct {
     double *row;
     long threads;  /* threads of the loops (1: none) */
     unsigned char *flag;  /* (max(N, L, taps)) the checks' flag of each item of a parallel loop */
+    /* fixed step: the contributions of the steps to the samples (engines/grid.py, SamplePlan), ordered by step:
+     * contribution c adds c_wy[c] * (the kept outputs of step c_step[c]) to the outputs of sample c_sample[c], and
+     * c_wx[c] * (its kept states) + c_wf[c] * (their derivatives) to its states; tmp_y, tmp_x hold the step's row */
+    long n_contrib;
+    const long *c_step, *c_sample;
+    const double *c_wy, *c_wx, *c_wf;
+    double *tmp_y, *tmp_x;
+    /* the metric signals kept at every step (engines/record.py): x1 and x2 (the first 2n of the cascaded state in
+     * the work row) of the agent rows fine_rows (n_fine = 2n x their number), then with fine_summary the summary's sync_error and tracking_error (from scratch,
+     * 3n + 4 values) and d(E^2)/dt; f_out (steps + 1, n_fine + 3 fine_summary), progress[2] its rows; NULL: none */
+    long n_fine, fine_summary, f_cap;
+    const long *fine_rows;
+    double *f_out, *scratch;
+    double *f_t;  /* the time of each metric row (the adaptive methods' accepted steps; NULL: the fixed steps) */
 } Net;
 
 enum { OK = 0, NONFINITE_SIGNALS = 1, SINGULAR_PHI = 2, BAD_STATE = 3 };
@@ -303,6 +317,60 @@ static void store(const Net *net, const double *X, double *y, double *x) {
     }
 }
 
+/* The metric signals of the last evaluation into the next row of f_out (progress[2] counts them). */
+static void store_fine(Net *net, double t, long *progress) {
+    if (net->f_out == 0 || progress[2] >= net->f_cap) return;
+    if (net->f_t) net->f_t[progress[2]] = t;
+    double *out = net->f_out + progress[2] * (net->n_fine + 3 * net->fine_summary);
+    if (net->n_fine > 0) {
+        const long width = 2 * net->n, agents = net->n_fine / width;
+        for (long q = 0; q < agents; q++) {
+            const double *a = net->work + net->fine_rows[q] * net->ws + net->w_x;
+            for (long k = 0; k < width; k++) out[q * width + k] = a[k];
+        }
+    }
+    if (net->fine_summary) {
+        const long n = net->n;
+        summarise(net, net->scratch);
+        out[net->n_fine] = net->scratch[3 * n];
+        out[net->n_fine + 1] = net->scratch[3 * n + 1];
+        double rate = 0.0;  /* d(E^2)/dt = 2 sum_{i > 1} (x1_i - x1_1) . (x2_i - x2_1) */
+        const double *first = net->work + net->w_x;
+        for (long i = 1; i < net->N; i++) {
+            const double *a = net->work + i * net->ws + net->w_x;
+            for (long k = 0; k < n; k++) rate += 2.0 * (a[k] - first[k]) * (a[n + k] - first[n + k]);
+        }
+        out[net->n_fine + 2] = rate;
+    }
+    progress[2]++;
+}
+
+/* At stage 0 of `step` (state x, derivative dx): its contributions to the samples (progress[1] counts those added;
+ * the operations of engines/grid.py's SampleSum, in its order), and the metric signals at every step. */
+static void keep_step(Net *net, long step, double t, const double *x, const double *dx, double *t_out, double *y_out,
+                      long n_out, double *x_out, long *progress) {
+    long c = progress[1];
+    (void)t_out;
+    if (c < net->n_contrib && net->c_step[c] == step) {
+        const long S = net->n_rec_state;
+        store(net, x, net->tmp_y, net->tmp_x);
+        for (; c < net->n_contrib && net->c_step[c] == step; c++) {
+            double *y = y_out + net->c_sample[c] * n_out, *xo = x_out + net->c_sample[c] * S;
+            const double wy = net->c_wy[c], wx = net->c_wx[c], wf = net->c_wf[c];
+            if (wy != 0.0)
+                for (long k = 0; k < n_out; k++) y[k] += wy * net->tmp_y[k];
+            if (wf != 0.0) {
+                for (long k = 0; k < S; k++)
+                    xo[k] += wx * net->tmp_x[k] + wf * (net->rec_state ? dx[net->rec_state[k]] : dx[k]);
+            } else if (wx != 0.0) {
+                for (long k = 0; k < S; k++) xo[k] += wx * net->tmp_x[k];
+            }
+        }
+        progress[1] = c;
+    }
+    store_fine(net, t, progress);
+}
+
 /* a non-finite state or a plant outside its domain (the caller finds which, as numpy does) */
 static int diverged(const Net *net, const double *X) {
     int bad = 0;
@@ -328,7 +396,7 @@ int afsmc_flat_start(Net *net, const double *X, double *info) {
 }
 
 /* One RK4 step's stages (afsmc_rk4.h): what each link delivers at the stage, the evaluation, the ring
- * record, and at stage 0 of every stride-th step the sample. */
+ * record, and at stage 0 what the step keeps (keep_step). */
 typedef struct {
     Net *net;
     long step;
@@ -344,19 +412,14 @@ static int step_stage(void *context, int stage, double tau, const double *x, dou
     deliver(net, c->step, stage, 0);
     if ((code = evaluate(net, c->t + tau, x, dx, c->info)) != OK) return code;
     record(net, c->step, stage);
-    if (stage == 0 && c->step % net->stride == 0) {
-        long r = c->progress[1];
-        c->t_out[r] = c->t;
-        store(net, x, c->y_out + r * c->n_out, c->x_out + r * net->n_rec_state);
-        c->progress[1] = r + 1;
-    }
+    if (stage == 0) keep_step(net, c->step, c->t, x, dx, c->t_out, c->y_out, c->n_out, c->x_out, c->progress);
     return OK;
 }
 
-/* Steps n0 .. n1 - 1 of RK4 from X (updated in place). A sample (t, outputs, state) is written at
- * every step n with n % stride == 0, and after the last step when `final` is set; progress[0] is
- * the step reached and progress[1] the number of samples written, kept up to date so that the
- * caller can stop between calls without losing finished work. */
+/* Steps n0 .. n1 - 1 of RK4 from X (updated in place). A stored step (t, outputs, state, derivative) is
+ * written at every step of store_steps, including the end of the last step when `final` is set, and the metric
+ * signals at every step; progress[0] is the step reached, progress[1] the stored steps and progress[2] the
+ * metric rows written, kept up to date so that the caller can stop between calls without losing finished work. */
 int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, double *t_out, double *y_out, long n_out,
                    double *x_out, long *progress, double *info) {
     const long S = net->n_state;
@@ -382,10 +445,7 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
         double t = (double)n1 * h;
         deliver(net, n1, 0, 0);
         if ((code = evaluate(net, t, X, net->k1, info)) != OK) return code;
-        long r = progress[1];
-        t_out[r] = t;
-        store(net, X, y_out + r * n_out, x_out + r * net->n_rec_state);
-        progress[1] = r + 1;
+        keep_step(net, n1, t, X, net->k1, t_out, y_out, n_out, x_out, progress);
     }
     return OK;
 }
@@ -632,21 +692,23 @@ int afsmc_adaptive_start(Net *net, Adaptive *ad, const double *X, double *t_out,
     for (long i = 0; i < net->N; i++)
         for (long k = 0; k < size; k++) ad->p0[i * size + k] = net->work[i * net->ws + net->w_packet + k];
     ad->t = 0.0;
+    store_fine(net, 0.0, progress);
     write_sample(net, ad, 0.0, X, t_out, y_out, n_out, x_out, progress);
     point_links(net, ad);
     return OK;
 }
 
 /* Accepted steps from ad->t until t >= t_stop or the last breakpoint (t_final), X updated in place;
- * the samples passed on the way are written (progress[1] counts them). Where a run stops does not
- * change its steps: t_stop only says when to return. */
+ * the samples passed on the way are written (progress[1] counts them), and the metric signals at every accepted
+ * step (progress[2]; the call returns early when their rows are full, for the caller to make room). Where a run
+ * stops does not change its steps: t_stop only says when to return. */
 int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop, double *t_out, double *y_out,
                        long n_out, double *x_out, long *progress, double *info) {
     const long S = net->n_state, M = ad->stages;
     const double t_final = ad->bp[ad->n_bp - 1];
     double *restrict K = ad->K, *restrict xn = ad->xn;
     int code;
-    while (ad->t < t_stop && ad->t < t_final) {
+    while (ad->t < t_stop && ad->t < t_final && (net->f_out == 0 || progress[2] < net->f_cap)) {
         const double t = ad->t, eps = 1e-12 * (t > 1.0 ? t : 1.0), h_min = 1e-10 * (t > 1.0 ? t : 1.0);
         while (ad->bp_next < ad->n_bp && ad->bp[ad->bp_next] <= t + eps) ad->bp_next++;
         if (ad->bp_next >= ad->n_bp) break;  /* t_final reached (a step lands on it exactly) */
@@ -710,6 +772,7 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         const double t_new = lands ? bp : t + h;
         if (lands) ad->bp_next++;
         if ((code = ring_push(ad, t, t_new - t, X, K, net)) != OK) return code;
+        store_fine(net, t_new, progress);  /* the last stage's evaluation is at (t_new, xn): the pairs are FSAL */
         /* the samples in (t, t_new]: the dense output of the step, evaluated there */
         while (ad->sample_next < ad->n_samples && ad->t_samples[ad->sample_next] <= t_new + eps) {
             double ts = ad->t_samples[ad->sample_next];

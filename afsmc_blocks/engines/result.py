@@ -27,7 +27,8 @@ class SimulationResult:
         Columns named by :attr:`output_labels` (diagram labels ``agent<i>_<signal>[k]``).
     states : ndarray, shape (K, n_states)
     step : float
-        Integration step used.
+        The integration step actually used (the fixed step, which divides every link delay; for an adaptive
+        method the mean accepted step).
     interrupted : bool
         True if the run was stopped with Ctrl-C; the trajectories end where it stopped.
     rhs_evaluations : int
@@ -54,6 +55,11 @@ class SimulationResult:
         The plant's own signals of each kept agent by the names of its definition (``agent2.theta``,
         ``agent2.u3``), each the label of the state or output it is (``plant2_theta``, ``agent2_u[0]``);
         set by :meth:`describe` (:mod:`afsmc_blocks.columns` for a network's run).
+    every_step : SimulationResult or None
+        The metric signals at every integration step below the horizon and at the horizon (``x1`` and ``x2`` of
+        the agents whose metrics are computed, and the summary's ``sync_error`` and ``tracking_error``): the
+        metrics are computed on it, so that they do not depend on the output grid (docs/theory.md §11). None
+        when the engine keeps none (a bare diagram, the co-simulation engine).
     """
 
     t: np.ndarray
@@ -73,6 +79,7 @@ class SimulationResult:
     terminated: bool = False
     termination: str = ""
     physical: dict = field(default_factory=dict, repr=False)
+    every_step: SimulationResult | None = None
     _index: dict = field(default_factory=dict, repr=False)
     _column_info: object = field(default=None, repr=False)
 
