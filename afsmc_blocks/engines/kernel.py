@@ -31,8 +31,9 @@ stay close to numpy's rounding; OpenMP for the threads, and without it when the 
 they have at least 2048 items; every item is computed by the same operations on any thread, each
 agent sums its incoming links in link order, and the checks report the first bad item in evaluation
 order, so the results are bit-identical for every number of threads (:func:`default_threads`: the
-cores this process may use, or ``$OMP_NUM_THREADS``). Waiting threads sleep (``OMP_WAIT_POLICY=PASSIVE``
-unless the environment sets it before the first kernel is loaded).
+cores this process may use, or ``$OMP_NUM_THREADS``). Waiting threads spin for about the gap between two
+loops of a step, then sleep (``GOMP_SPINCOUNT=10000``, unless the environment sets ``OMP_WAIT_POLICY`` or
+``GOMP_SPINCOUNT`` before the first kernel is loaded).
 
 Not supported (the dispatcher then uses numpy for ``backend="auto"`` and raises
 :class:`~afsmc_blocks.errors.CompiledBackendError` for ``backend="c"``): networks built with Padé
@@ -152,9 +153,13 @@ _LOADED: dict[str, ctypes.CDLL] = {}
 
 def _load(path: Path, key: str) -> ctypes.CDLL:
     if key not in _LOADED:
-        # waiting threads sleep instead of spinning (unless the environment says otherwise): on a shared machine a
-        # spinning thread waits for one the system has descheduled, and two threads ran ten times slower than one
-        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+        # waiting threads spin briefly, then sleep (unless the environment says otherwise): a thread that spins
+        # until the next loop (OMP_WAIT_POLICY=ACTIVE) waits on a shared machine for one the system has
+        # descheduled, and two threads ran ten times slower than one; one that sleeps at once (PASSIVE) is woken
+        # between every two loops of a step, 1.54x from 2 threads at 10^4 agents on a star where 10^4 spins
+        # (microseconds, the gap between two loops) give 1.75x
+        if "OMP_WAIT_POLICY" not in os.environ:
+            os.environ.setdefault("GOMP_SPINCOUNT", "10000")
         library = ctypes.CDLL(str(path))
         for name in ("afsmc_flat_start", "afsmc_flat_run", "afsmc_adaptive_start", "afsmc_adaptive_run"):
             getattr(library, name).restype = ctypes.c_int
