@@ -310,9 +310,8 @@ def test_gains_reference_and_weights_are_tunable_parameters(built):
         assert (v.causality, v.variability, v.initial) == ("parameter", "tunable", "exact")
         assert float(v.start) == getattr(settings, gain) and v.description
     units = {n: by_name[f"controller.{n}"].unit for n in ("c1", "c2", "c3", "c", "gamma", "gamma_f")}
-    # RIP: x1 rad, x2 rad/s, x3 = tan q2 (1), x4 1/s, u rad/s2 (fmi/units.py derives the rest)
-    assert units == {"c1": "1/(s.rad)", "c2": "1/rad", "c3": "1/s", "c": "rad/s3", "gamma": "rad",
-                     "gamma_f": "rad/s4"}
+    # RIP: x1 rad, x2 rad/s, x3 = tan q2 (1), x4 1/s, u rad/s2; e_k = x1 / s^(k-1), s rad/s3, Phi 1/s2
+    assert units == {"c1": "1/s3", "c2": "1/s2", "c3": "1/s", "c": "1/s", "gamma": "s2", "gamma_f": "1/s2"}
     assert by_name["controller.reference[0]"].unit == "rad" and by_name["controller.pinning"].unit == "1"
     assert by_name["controller.a_from1"].variability == "tunable" and float(by_name["controller.a_from1"].start) == 1
     assert by_name["controller.eta"].variability == "constant"  # informative: start.xi_hat* carry it

@@ -92,7 +92,7 @@ def test_fmi3_model_description(built3):
     by_name = {v.name: v for v in md.modelVariables}
     assert by_name["time"].causality == "independent" and {v.type for v in md.modelVariables} == {"Float64"}
     c1 = by_name["controller.c1"]
-    assert (c1.causality, c1.variability, float(c1.start), c1.unit) == ("parameter", "tunable", 3.0, "1/(s.rad)")
+    assert (c1.causality, c1.variability, float(c1.start), c1.unit) == ("parameter", "tunable", 3.0, "1/s3")
     assert by_name["J2"].variability == "fixed" and by_name["J2"].unit == "kg.m2"
     states = [u.variable.derivative.name for u in md.derivatives]
     assert states[:4] == ["q1", "p1", "q2", "p2"] and len(states) == 16

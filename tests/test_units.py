@@ -67,10 +67,15 @@ def test_controller_units_make_the_law_homogeneous(name):
     n, d = plant.n, plant.definition
     x = [parse_unit(unit_of(plant, str(d.x[k * n]))) for k in range(4)]
     second = {"s": 1}
+    # the errors are x1 - x_d and its derivatives: e2 = x2 - ..., e3 = f1 - ... with f1 = x2', e4 = the Jf terms
+    f1 = combine((x[1], 1), (second, -1))
+    e = [x[0], x[1], f1, combine((f1, 1), (second, -1))]
+    assert parse_unit(u["s"]) == e[3]
     for k in range(3):  # s = c1 e1 + c2 e2 + c3 e3 + e4
-        assert combine((p(f"c{k + 1}"), 1), (x[k], 1)) == x[3]
+        assert combine((p(f"c{k + 1}"), 1), (e[k], 1)) == e[3]
     phi = combine((x[1], 1), (x[3], 1), (second, -2), (x[2], -1), (p("theta"), -1))  # df1/dx3 g
-    assert combine((phi, 1), (p("theta"), 1)) == combine((p("c"), 1), (x[3], 1)) == p("xi")  # Phi u_rb = c s + xi W
-    assert combine((p("gamma"), 1), (phi, 1), (x[3], 1)) == combine((p("theta"), 1), (second, -1))  # theta'
-    assert combine((p("gamma_f"), 1), (x[3], 1)) == combine((p("xi"), 1), (second, -1))  # xi'
+    assert combine((phi, 1), (p("theta"), 1)) == combine((e[3], 1), (second, -1))  # Phi u is a term of s'
+    assert combine((phi, 1), (p("theta"), 1)) == combine((p("c"), 1), (e[3], 1)) == p("xi")  # Phi u_rb = c s + xi W
+    assert combine((p("gamma"), 1), (phi, 1), (e[3], 1)) == combine((p("theta"), 1), (second, -1))  # theta'
+    assert combine((p("gamma_f"), 1), (e[3], 1)) == combine((p("xi"), 1), (second, -1))  # xi'
     assert u["reference"] == unit_of(plant, str(d.x[0])) and u["weight"] == "1"

@@ -5,17 +5,19 @@ The plant's own symbols carry the units of :attr:`PlantDefinition.units
 The controller's numbers get units derived from those by dimensional analysis of the law (docs/theory.md §3-§5),
 with ``[x_k]`` the unit of the cascaded level ``k`` and ``[u]`` that of the input:
 
-* ``s = c1 e1 + c2 e2 + c3 e3 + e4``: ``[s] = [x4]`` and ``[c_k] = [x4] / [x_k]``;
+* the errors are ``x^1 - x_d`` and its first three derivatives (``e3`` holds ``f1``, ``e4`` the ``Jf`` terms, not
+  ``x3`` and ``x4``): ``[e_k] = [x1] / s^(k-1)``;
+* ``s = c1 e1 + c2 e2 + c3 e3 + e4``: ``[s] = [e4] = [x1] / s3`` and ``[c_k] = [s] / [e_k] = s^(k-4)``;
 * ``u_rb = Phi^-1 (c s / D + xi W)`` with ``Phi = df1/dx3 g``: ``[Phi] = [x2] [x4] / (s2 [x3] [u])``
   (``phi_mode="identity"``: ``[Phi] = 1``), so ``[xi] = [eta] = [Phi] [u]`` and ``[c] = [xi] / [s]``;
 * ``theta W`` is a control, ``[theta] = [u]``; the adaptation laws then give
   ``[gamma] = [theta] / (s [Phi] [s])`` and ``[gamma_f] = [xi] / (s [s])``;
 * the reference is a value of ``x1`` and the graph weights ``a_ij``, ``b_i`` are pure numbers.
 
-For the rotating pendulum (``x1`` rad, ``x3`` = tan q2 dimensionless, ``u`` rad/s2) that gives
-``c1`` 1/(s.rad), ``c2`` 1/rad, ``c3`` 1/s, ``c`` rad/s3, ``gamma`` rad and ``gamma_f`` rad/s4: the
-radian stays a base unit (as in FMI's ``<BaseUnit rad=...>``), so the products with the errors are
-consistent with the plant's declared units. A number whose unit differs between channels (a
+For the rotating pendulum (``x1`` rad, ``x3`` = tan q2 dimensionless, ``x4`` 1/s, ``u`` rad/s2) that gives
+``s`` rad/s3, ``c1`` 1/s3, ``c2`` 1/s2, ``c3`` 1/s, ``Phi`` 1/s2, ``c`` 1/s, ``gamma`` s2 and ``gamma_f``
+1/s2: the radian stays a base unit (as in FMI's ``<BaseUnit rad=...>``), so the products with the
+errors are consistent with the plant's declared units. A number whose unit differs between channels (a
 multi-channel plant whose levels mix units) is exported without a unit.
 """
 
@@ -96,15 +98,17 @@ def controller_units(plant: Plant, phi_mode: str = "model") -> dict[str, str | N
     --------
     >>> from afsmc_blocks.plants import rip
     >>> units = controller_units(rip())
-    >>> units["c1"], units["c3"], units["gamma"], units["weight"]
-    ('1/(s.rad)', '1/s', 'rad', '1')
+    >>> units["s"], units["c1"], units["c3"], units["gamma"], units["weight"]
+    ('rad/s3', '1/s3', '1/s', 's2', '1')
     """
     d, n = plant.definition, plant.n
     x = [_common(plant, [str(v) for v in d.x[k * n:(k + 1) * n]]) for k in range(4)]
     u = _common(plant, [str(v) for v in d.u])
-    out: dict[str, dict[str, int] | None] = {"weight": {}, "reference": x[0], "s": x[3], "theta": u}
+    errors = [None if x[0] is None else combine((x[0], 1), (_SECOND, -k)) for k in range(4)]  # e1 .. e4
+    sliding = errors[3]
+    out: dict[str, dict[str, int] | None] = {"weight": {}, "reference": x[0], "s": sliding, "theta": u}
     for k in range(3):
-        out[f"c{k + 1}"] = None if x[3] is None or x[k] is None else combine((x[3], 1), (x[k], -1))
+        out[f"c{k + 1}"] = None if sliding is None else combine((sliding, 1), (errors[k], -1))
     if phi_mode == "identity":
         phi = {}
     elif None in (x[1], x[2], x[3], u):
@@ -113,9 +117,9 @@ def controller_units(plant: Plant, phi_mode: str = "model") -> dict[str, str | N
         phi = combine((x[1], 1), (x[3], 1), (_SECOND, -2), (x[2], -1), (u, -1))
     xi = None if phi is None or u is None else combine((phi, 1), (u, 1))
     out.update(xi=xi, eta=xi)
-    out["c"] = None if xi is None or x[3] is None else combine((xi, 1), (x[3], -1))
-    out["gamma_f"] = None if xi is None or x[3] is None else combine((xi, 1), (_SECOND, -1), (x[3], -1))
-    out["gamma"] = None if None in (u, phi, x[3]) else combine((u, 1), (_SECOND, -1), (phi, -1), (x[3], -1))
+    out["c"] = None if xi is None or sliding is None else combine((xi, 1), (sliding, -1))
+    out["gamma_f"] = None if xi is None or sliding is None else combine((xi, 1), (_SECOND, -1), (sliding, -1))
+    out["gamma"] = None if None in (u, phi, sliding) else combine((u, 1), (_SECOND, -1), (phi, -1), (sliding, -1))
     return {key: None if value is None else _name(value, plant) for key, value in out.items()}
 
 
