@@ -288,6 +288,18 @@ class PlantHeader:
         return (f"{name} = {float(value)!r} is not a possible value of the {self.name}'s {name} ({what}): it must be "
                 f"{domain.text}{why}")
 
+    def definition_data(self) -> dict:
+        """The plain data a :class:`PlantDefinition` repeats from its header (``domain``, ``units``,
+        ``parameter_domains``, ``descriptions``, ``positions``, ``groups``), so that a plant module states them
+        once: ``PlantDefinition(name=..., z=..., ..., **HEADER.definition_data())``.
+
+        Returns
+        -------
+        dict
+        """
+        return {"domain": self.domain, "units": self.units, "parameter_domains": self.parameter_domains,
+                "descriptions": self.descriptions, "positions": self.positions, "groups": self.groups}
+
     @property
     def unit_names(self) -> list[str]:
         """The symbol names a unit can be given for, in definition order."""

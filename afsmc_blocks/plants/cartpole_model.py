@@ -105,12 +105,7 @@ def _definition() -> PlantDefinition:
         f2=sp.Matrix([((M + m) * m * grav * l * sp.sin(x3) - (m * l) ** 2 * sp.sin(x3) * sp.cos(x3) * x4**2) / delta]),
         g=sp.Matrix([[-m * l * sp.cos(x3) / delta]]),
         z_of_x=sp.Matrix([x1 - L * sp.asinh(sp.tan(x3)), x2 - L * x4 / sp.cos(x3), x3, x4]),
-        domain=_HEADER.domain,
-        units=_HEADER.units,
-        parameter_domains=_HEADER.parameter_domains,
-        descriptions=_HEADER.descriptions,
-        positions=_HEADER.positions,
-        groups=_HEADER.groups,
+        **_HEADER.definition_data(),
     )
 
 

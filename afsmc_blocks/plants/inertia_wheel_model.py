@@ -112,12 +112,7 @@ def _definition() -> PlantDefinition:
         f2=sp.Matrix([mbar * grav * sp.sin(x3) / (d11 - I2)]),
         g=sp.Matrix([[-1 / (d11 - I2)]]),
         z_of_x=sp.Matrix([x3, x4, (x1 - x3) * d11 / I2, (x2 - x4) * d11 / I2]),
-        domain=_HEADER.domain,
-        units=_HEADER.units,
-        parameter_domains=_HEADER.parameter_domains,
-        descriptions=_HEADER.descriptions,
-        positions=_HEADER.positions,
-        groups=_HEADER.groups,
+        **_HEADER.definition_data(),
     )
 
 

@@ -125,12 +125,7 @@ def _definition() -> PlantDefinition:
         f1=f1,
         f2=f2,
         g=g_matrix,
-        domain=_HEADER.domain,
-        units=_HEADER.units,
-        parameter_domains=_HEADER.parameter_domains,
-        descriptions=_HEADER.descriptions,
-        positions=_HEADER.positions,
-        groups=_HEADER.groups,
+        **_HEADER.definition_data(),
     )
 
 

@@ -80,12 +80,7 @@ def _definition() -> PlantDefinition:
         f2=f2,
         g=g,
         z_of_x=z_of_x,
-        domain=_HEADER.domain,
-        units=_HEADER.units,
-        parameter_domains=_HEADER.parameter_domains,
-        descriptions=_HEADER.descriptions,
-        positions=_HEADER.positions,
-        groups=_HEADER.groups,
+        **_HEADER.definition_data(),
     )
 
 

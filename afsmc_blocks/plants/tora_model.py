@@ -121,12 +121,7 @@ def _definition() -> PlantDefinition:
         f2=sp.Matrix([m * e * sp.cos(x3) * (spring - m * e * x4**2 * sp.sin(x3)) / delta]),
         g=sp.Matrix([[(M + m) / delta]]),
         z_of_x=sp.Matrix([x1 - a * sp.sin(x3), x2 - a * sp.cos(x3) * x4, x3, x4]),
-        domain=_HEADER.domain,
-        units=_HEADER.units,
-        parameter_domains=_HEADER.parameter_domains,
-        descriptions=_HEADER.descriptions,
-        positions=_HEADER.positions,
-        groups=_HEADER.groups,
+        **_HEADER.definition_data(),
     )
 
 
