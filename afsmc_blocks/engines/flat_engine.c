@@ -37,9 +37,11 @@
 #define AFSMC_RK4_PARALLEL AFSMC_PRAGMA(omp parallel for schedule(dynamic, 4096) num_threads(afsmc_rk4_threads) \
                                         if (afsmc_rk4_threads > 1))
 #define AFSMC_PRAGMA(x) _Pragma(#x)
-/* Networks of fewer agents, and loops of fewer items, run on one thread (waking the threads of a parallel loop
- * costs tens of microseconds, an evaluation of 2000 agents about a millisecond). */
+/* Networks of fewer agents, and loops of fewer items, run on one thread (kernel.py's THREAD_MIN, which it
+ * passes as -DAFSMC_THREAD_MIN; it loads the build without OpenMP for smaller networks) */
+#ifndef AFSMC_THREAD_MIN
 #define AFSMC_THREAD_MIN 2048
+#endif
 static int afsmc_rk4_threads = 1;  /* the threads of the RK4 step's vector updates (set per run) */
 
 #include "afsmc_rk4.h"

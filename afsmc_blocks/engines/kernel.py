@@ -71,6 +71,11 @@ __all__ = ["KernelNetwork", "CompiledKernel", "load_kernel", "kernel_key", "comp
 COMPILE_FLAGS = ("-std=c99", "-O2", "-ffp-contract=off", "-fno-math-errno", "-fPIC", "-shared")
 #: The flag that gives the kernel its threads (left out when the compiler does not know it).
 OPENMP_FLAG = "-fopenmp"
+#: Networks of fewer agents, and loops of fewer items, run on one thread: waking the threads of a parallel loop costs
+#: tens of microseconds, an evaluation of 2000 agents about a millisecond. Smaller networks (or one thread) load the
+#: kernel built without OpenMP: a loop compiled for threads costs about 2 us per evaluation even on one thread
+#: (0.9 against 2.8 us per evaluation for 3 quadrotors).
+THREAD_MIN = 2048
 #: The fixed C loops of the kernel (the generated code goes in place of its ``AFSMC_KINDS`` line).
 TEMPLATE = Path(__file__).with_name("flat_engine.c")
 #: The RK4 step the kernel shares with the exported FMUs (in the FMU templates' folder).
@@ -106,7 +111,7 @@ def _command(openmp: bool = True) -> list[str]:
     if cc is None:
         raise CompiledBackendError(f"no C compiler: '{os.environ.get('CC', 'gcc')}' is not installed "
                                    "(apt-get install gcc, or set CC); use backend='numpy'")
-    return [cc, *COMPILE_FLAGS, *([OPENMP_FLAG] if openmp else [])]
+    return [cc, *COMPILE_FLAGS, f"-DAFSMC_THREAD_MIN={THREAD_MIN}", *([OPENMP_FLAG] if openmp else [])]
 
 
 def _c_files() -> tuple[str, str]:
@@ -226,27 +231,29 @@ def compile_kernel(source: str, *, generate_seconds: float = 0.0) -> CompiledKer
                           compile_seconds=seconds, library=_load(path, key))
 
 
-def kernel_key(kinds: Sequence[AgentKind]) -> str:
+def kernel_key(kinds: Sequence[AgentKind], threaded: bool = True) -> str:
     """The cache key of the kernel of ``kinds``: a hash of everything its source and library are made from.
 
     Parameters
     ----------
     kinds : sequence of AgentKind
         In the order of their indices in the kernel's table.
+    threaded : bool, default True
+        The build with OpenMP (else the one-thread build).
 
     Returns
     -------
     str
     """
     template, rk4 = _c_files()
-    return digest("flat kernel", *[kind.fingerprint for kind in kinds], *_command(), template, rk4,
+    return digest("flat kernel", *[kind.fingerprint for kind in kinds], *_command(openmp=threaded), template, rk4,
                   source_digest(*GENERATOR_MODULES))
 
 
 _GENERATED: dict[str, tuple] = {}
 
 
-def load_kernel(kinds: Sequence[AgentKind]) -> CompiledKernel:
+def load_kernel(kinds: Sequence[AgentKind], threaded: bool = True) -> CompiledKernel:
     """The compiled kernel of ``kinds``: from the cache when it is there (no sympy, no gcc), else generated,
     compiled and stored under :func:`kernel_key`.
 
@@ -254,6 +261,9 @@ def load_kernel(kinds: Sequence[AgentKind]) -> CompiledKernel:
     ----------
     kinds : sequence of AgentKind
         In the order of their indices in the kernel's table.
+    threaded : bool, default True
+        Build it with OpenMP (when the compiler has it); False: the one-thread build, faster for networks
+        below :data:`THREAD_MIN` agents.
 
     Returns
     -------
@@ -264,7 +274,7 @@ def load_kernel(kinds: Sequence[AgentKind]) -> CompiledKernel:
     CompiledBackendError
         If there is no C compiler, it fails, or the generated code needs a value the kernel does not have.
     """
-    key = kernel_key(kinds)
+    key = kernel_key(kinds, threaded)
     path = cache_dir() / f"flat-{key}.so"
     if path.is_file():
         try:
@@ -283,8 +293,9 @@ def load_kernel(kinds: Sequence[AgentKind]) -> CompiledKernel:
         _GENERATED[key] = (kernel_source(kinds, template, rk4), kinds)  # the kinds keep their plants' ids valid
     source = _GENERATED[key][0]
     generate = time.perf_counter() - start
-    threaded = True
     try:
+        if not threaded:
+            raise CompiledBackendError(f"one thread: built without {OPENMP_FLAG}")
         seconds = _build(path, key, source.text, _command(), {"shared": list(source.shared), "threaded": True})
     except CompiledBackendError as exc:
         if OPENMP_FLAG not in str(exc) and "omp" not in str(exc).lower():
@@ -414,7 +425,8 @@ class KernelNetwork:
         renumber[ranking] = np.arange(len(specs))
         self.kind = renumber[agent_kind]
         specs = [specs[k] for k in ranking]
-        self.kernel = load_kernel(specs)
+        threads = threads or default_threads()
+        self.kernel = load_kernel(specs, threaded=threads > 1 and N >= THREAD_MIN)
 
         self.prm_off = np.zeros(N, dtype=LONG)
         self.prm_off[1:] = np.cumsum(lengths)[:-1]
@@ -486,7 +498,7 @@ class KernelNetwork:
         self.net.scratch = self.scratch.ctypes.data_as(P_DOUBLE)
         self.every_step = np.zeros((0, len(self.every_step_labels)))
         self.every_step_t = np.zeros(0)
-        self.threads = (threads or default_threads()) if self.kernel.threaded else 1
+        self.threads = threads if self.kernel.threaded else 1
         self.net.threads = self.threads
         self.flags(N)
 
