@@ -48,7 +48,7 @@ RECORD_WORDS = ("states", "links", "summary")
 #: (docs/theory.md §2), which the crossings and integrals interpolate with.
 EVERY_STEP_SIGNALS = ("x1", "x2")
 #: The summary columns kept at every integration step when a run keeps the summary: ``E``, the tracking error and
-#: ``d(E^2)/dt = 2 sum_{i != 1} (x_i^1 - x_1^1) . (x_i^2 - x_1^2)``, the slope the ISE's Hermite cubic needs.
+#: ``d(E^2)/dt = 2 sum_{i != 1} (x_i^1 - x_1^1)·(x_i^2 - x_1^2)``, the slope the ISE's Hermite cubic needs.
 EVERY_STEP_SUMMARY = ("sync_error", "tracking_error", "sync_error_sq_rate")
 
 
