@@ -31,7 +31,7 @@ docs: $(STAMP)
 test: $(STAMP) lint
 	MPLBACKEND=Agg $(PY) -m pytest -q
 
-# the fast tier for the edit loop (under 3 minutes here): lint, unit tests and a short run of each engine;
+# the fast tier for the edit loop (about 5 minutes on 2 cores): lint, unit tests and a short run of each engine;
 # the tests marked slow (long horizons, notebooks, sweeps with workers, the wheel install) run in `make test`
 check: $(STAMP) lint
 	MPLBACKEND=Agg $(PY) -m pytest -q -m "not slow"
