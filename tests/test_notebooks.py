@@ -1,7 +1,6 @@
 """Every notebook runs top to bottom (short horizon), and none is committed with outputs."""
 
 import json
-import os
 from pathlib import Path
 
 import nbformat
@@ -28,7 +27,7 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     monkeypatch.setenv("AFSMC_NOTEBOOK_HORIZON", "3")
     monkeypatch.setenv("MPLBACKEND", "Agg")
     book = nbformat.read(path, as_version=4)
-    NotebookClient(book, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}},
-                   env=dict(os.environ)).execute()
+    # the kernel inherits this process's environment (nbclient takes no env of its own)
+    NotebookClient(book, timeout=900, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
     errors = [o for c in book.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
     assert not errors
