@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import signal
 import sys
 import threading
@@ -491,8 +492,16 @@ def main(argv=None) -> int:
     Parameters
     ----------
     argv : list of str, optional
-        Arguments (default: ``sys.argv[1:]``).
+        Arguments (default: ``sys.argv[1:]``: the process's own command line, which an interrupt then ends
+        with its exit code, :func:`_exit_with`).
     """
+    code = _main(argv)
+    if argv is None and code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        _exit_with(code)
+    return code
+
+
+def _main(argv) -> int:
     args = _parser().parse_args(argv)
     args.command_line = ["afsmc", *argv] if argv is not None else list(sys.argv)
     if args.command == "sweep":  # sweeps handle their own signals (and resume)
@@ -509,6 +518,18 @@ def main(argv=None) -> int:
             print(f"afsmc: interrupted by {received.name}; nothing written, the output is as it was",
                   file=sys.stderr)
             return received.exit_code
+
+
+def _exit_with(code: int) -> None:
+    """End the process now with ``code``, its output flushed (an interrupted command's own process).
+
+    CPython marks a process whose :class:`KeyboardInterrupt` passed through ``exec`` of a string (dataclasses and
+    namedtuples make their methods so, while a module is imported) as killed by SIGINT at exit, even when the
+    interrupt was caught: a SIGTERM then looked like a Ctrl-C to the shell (exit -2 instead of 143, one run in
+    two when the signal came during the imports). Every output is complete or removed by then."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _handle(args) -> int:
