@@ -394,9 +394,7 @@ class FMUBlock(ct.NonlinearIOSystem, HybridBlock):
         name : str
             FMU or signal name.
         """
-        variable, element = self._inst.lookup(name, lambda v: True, "a variable", "variables")
-        value = self._inst.value(variable)
-        return value if element is None else np.asarray(value).reshape(-1)[element]
+        return self._inst.value_of(name)
 
     def set_parameters(self, parameters: Mapping) -> None:
         """Re-initialize this instance with new parameter / start values (others keep theirs).
@@ -559,9 +557,7 @@ class CoSimulationFMU:
         name : str
             FMU or signal name.
         """
-        variable, element = self._inst.lookup(name, lambda v: True, "a variable", "variables")
-        value = self._inst.value(variable)
-        return value if element is None else np.asarray(value).reshape(-1)[element]
+        return self._inst.value_of(name)
 
     def set_parameters(self, parameters: Mapping) -> None:
         """Reset to the start time with new parameter / start values.

@@ -320,6 +320,19 @@ class Instance:
         shape = getattr(v, "shape", None) or ()
         return np.asarray(values).reshape(shape) if shape else values[0]
 
+    def value_of(self, name: str):
+        """The current value of any variable by name: a number, a bool, a str (String variables) or an array
+        (an element ``name[k]`` of an array variable: that element).
+
+        Parameters
+        ----------
+        name : str
+            FMU or signal name.
+        """
+        variable, element = self.lookup(name, lambda v: True, "a variable", "variables")
+        value = self.value(variable)
+        return value if element is None else np.asarray(value).reshape(-1)[element]
+
     # -------------------------------------------------------------- life cycle
     def tune(self, parameters: Mapping, *, model_exchange: bool) -> None:
         """Set tunable parameters of a running instance (Model Exchange: inside an event iteration).
