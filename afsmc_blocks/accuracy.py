@@ -43,7 +43,7 @@ from . import defaults
 from .controllers import controller_state_names
 from .digits import format_error
 from .engines import SimulationResult, simulate
-from .engines.record import Record
+from .engines.record import Record, summary_labels
 from .errors import SimulationDivergedError
 from .network import Network
 from .report import run_metrics
@@ -167,8 +167,7 @@ def _columns(result: SimulationResult, signal: str, statistics: tuple[str, ...],
     labels = set(result.output_labels)
     kept = [signal_label(i, signal, k) for i in range(1, n_agents + 1) for k in range(channels)
             if signal_label(i, signal, k) in labels]
-    summary = [f"{name}[{k}]" for name in statistics for k in range(channels) if f"{name}[{k}]" in labels]
-    return kept + summary + [name for name in statistics if name in labels]
+    return kept + [label for label in summary_labels(channels) if label.split("[")[0] in statistics and label in labels]
 
 
 def _series(network: Network, result: SimulationResult, rows: np.ndarray, weights: list[str]) -> dict:

@@ -88,7 +88,6 @@ from .accuracy import (
 )
 from .digits import DIGITS_NOTE
 from .engines import SimulationResult, resolve_backend, simulate
-from .engines.columns import COLUMNS_FILE, write_columns
 from .engines.memory import build_bytes, check_memory
 from .engines.record import Record
 from .errors import SimulationDivergedError
@@ -392,13 +391,10 @@ def _write_folder(out: Path, outcome: RunOutcome, trajectory: SimulationResult |
         title = f"{scenario.name} ({scenario.settings.variant})"
         if trajectory is not None:
             names.append(trajectory.to_csv(folder / "trajectories.csv").name)
-        curves = trajectory is not None and len(trajectory.t) > 1  # a curve needs two samples
         marker = outcome.error.time if outcome.diverged else None
-        if curves:
+        if trajectory is not None and len(trajectory.t) > 1:  # a curve needs two samples
             names += [path.name for path in plot_network(outcome.network, trajectory, folder, title=title,
                                                          channel_names=channel_names(scenario), marker_time=marker)]
-        elif trajectory is not None:
-            names.append(write_columns(trajectory, folder / COLUMNS_FILE).name)
-        names += [path.name for path in write_run_files(outcome.network, trajectory if curves else None, folder,
-                                                        title=title, marker_time=marker)]
+        names += [path.name for path in write_run_files(outcome.network, trajectory, folder, title=title,
+                                                        marker_time=marker)]
     return [out / name for name in names]

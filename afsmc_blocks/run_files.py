@@ -22,7 +22,8 @@ __all__ = ["write_run_files"]
 
 def write_run_files(network: Network, result: SimulationResult | None, out_dir, title: str = "",
                     marker_time: float | None = None) -> list[Path]:
-    """Write ``network.png`` and, with a result, ``columns.json`` and the figures into ``out_dir``.
+    """Write ``network.png`` and, with a result, ``columns.json`` and (from two samples on) the figures into
+    ``out_dir``.
 
     Parameters
     ----------
@@ -46,5 +47,6 @@ def write_run_files(network: Network, result: SimulationResult | None, out_dir, 
     paths = [write_network_picture(network.graph, network.delays, out / "network.png", title=title)]
     if result is not None:
         paths.append(write_columns(result, out / COLUMNS_FILE))
-        paths += write_figures(network, result, out, title=title, marker_time=marker_time)
+        if len(result.t) > 1:  # a curve needs two samples (a run stopped before its second has none)
+            paths += write_figures(network, result, out, title=title, marker_time=marker_time)
     return paths
