@@ -1,7 +1,8 @@
 """``afsmc sweep``: sweep files, deterministic points, crash-safe resume, local vs Dask, failures, plots.
 
-Every simulated point is a 1.5 s run of the paper's quadrotors at dt = 0.01 (~0.5 s of CPU); half of
-the points diverge within 0.3 s (c1 = 300), so the whole file stays near two minutes on two cores.
+Every simulated point is a 1.5 s run of the paper's quadrotors at dt = 0.01 (about 10 ms on the flat
+engine); half of the points diverge within 0.3 s (c1 = 300). The interrupt tests run 100 s horizons at
+dt = 1e-3 instead, so that an interrupt can fall between two rows.
 """
 
 import json
@@ -305,13 +306,25 @@ def _journal_ids(out: Path) -> list[str]:
     return [json.loads(line)["id"] for line in path.read_text().splitlines() if line.endswith("}")]
 
 
+@pytest.fixture(scope="module")
+def long_sweep(tmp_path_factory):
+    """The test sweep with 100 s horizons at dt = 1e-3: about a second per converging point on the flat
+    engine, so the six that converge leave seconds between the first row on disk and the last (the 1.5 s
+    points all finish within a tenth of a second of the first: no interrupt could fall between them)."""
+    text = SWEEP.replace("simulation.horizon = 1.5", "simulation.horizon = 100.0").replace(
+        "simulation.dt = 0.01", "simulation.dt = 0.001")
+    return _write(tmp_path_factory.mktemp("long_sweep"), text)
+
+
 @pytest.mark.parametrize("how", ["sigint", "sigkill"])
 @pytest.mark.slow
-def test_interrupted_sweep_resumes_to_the_uninterrupted_table(reference, sweep_file, tmp_path, how):
+def test_interrupted_sweep_resumes_to_the_uninterrupted_table(long_sweep, tmp_path, how):
     """Stop the CLI once the first rows are on disk: Ctrl-C to its process group, or kill -9 of the
     coordinating process alone. No process may outlive it, and rerunning the same command gives the
     uninterrupted table with every point computed exactly once."""
-    _, ref = reference
+    sweep_file = long_sweep
+    ref = run_sweep(load_sweep(sweep_file), tmp_path / "reference", workers=2)
+    assert ref.done == ref.computed == N_POINTS
     out = tmp_path / "out"
     proc = subprocess.Popen(_cli(sweep_file, out, "--workers", "2"), cwd=ROOT, env=_env(), start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
