@@ -14,6 +14,9 @@ from afsmc_blocks.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from afsmc_blocks.controllers import ControllerSettings
 from afsmc_blocks.engines import METHODS, flat_adaptive, kernel
 from afsmc_blocks.engines.flat_adaptive import ADAPTIVE_METHODS, PAIRS, breakpoints
+from afsmc_blocks.engines.flat_model import FlatNetwork
+from afsmc_blocks.engines.memory import run_bytes
+from afsmc_blocks.engines.record import plan_record
 from afsmc_blocks.errors import CompiledBackendError, DelayError, SimulationDivergedError, SingularPhiError
 from afsmc_blocks.network import AgentSpec, build_network
 from afsmc_blocks.plants import quadrotor, rip
@@ -259,6 +262,53 @@ def test_the_history_does_not_grow_with_the_horizon():
     long = simulate_flat(net, 12.0, output_step=0.1, method="bs23")
     assert long.steps > short.steps
     assert long.history_bytes == short.history_bytes > 0
+
+
+@pytest.mark.parametrize("delays,wrapped_part", [((0.02, 0.1), "start"), ((0.01, 0.1), "end")])
+def test_the_history_grows_in_place_without_changing_the_run(monkeypatch, delays, wrapped_part):
+    """From a first block of one step the history grows by half many times, also while it wraps around (the
+    ring's start is then moved after the old end, or its older part to the new end): the run is the same."""
+    net = _chain_with_two_delays(delays)
+    whole = simulate_flat(net, HORIZON, output_step=0.05, method="dopri5")
+    original, growths = flat_adaptive.AdaptiveRun.advance, []
+
+    def advance(self, X, t_stop):
+        cap, head = self.ad.cap, self.ad.head
+        original(self, X, t_stop)
+        if self.ad.cap > cap:
+            growths.append((cap, head, self.ad.cap))
+
+    monkeypatch.setattr(flat_adaptive, "HISTORY_FIRST_BLOCK", 1)
+    monkeypatch.setattr(flat_adaptive, "chunk_planner", lambda: (lambda done: 1))  # at most a step or two per call
+    monkeypatch.setattr(flat_adaptive.AdaptiveRun, "advance", advance)
+    small = simulate_flat(net, HORIZON, output_step=0.05, method="dopri5")
+    assert len(growths) >= 8 and growths[0] == (0, 0, 1) and small.history_bytes < whole.history_bytes
+    wrapped = {"start" if new - old >= head else "end" for old, head, new in growths if head > 0}
+    assert wrapped_part in wrapped
+    np.testing.assert_array_equal(small.states, whole.states)
+    np.testing.assert_array_equal(small.outputs, whole.outputs)
+
+
+@pytest.mark.parametrize("method", ADAPTIVE_METHODS)
+def test_no_step_is_kept_that_no_link_asks_for(method):
+    """A link of delay T asks at t <= t_final for t - T: over a horizon no longer than the shortest delay
+    every packet is P(0) and nothing is kept; the history holds y, f (and dopri5's theta^4 coefficient)
+    for each plant state of the senders and of their in-neighbours, per step."""
+    net = _chain_with_two_delays((0.3, 0.5))
+    assert simulate_flat(net, 0.3, output_step=0.01, method=method).history_bytes == 0
+    longer = simulate_flat(net, 0.6, output_step=0.01, method=method)
+    states = 2 * len(quadrotor().state_names)  # agents 1 and 2: the senders (agent 1 is agent 2's in-neighbour)
+    assert PAIRS[method].history_values == {"bs23": 2, "dopri5": 3}[method]
+    capacities, cap = [], flat_adaptive.HISTORY_FIRST_BLOCK  # the ring grows by half from its first block
+    while cap < 10 ** 5:
+        capacities.append(cap)
+        cap += cap // 2
+    held = {8 * (c * (2 + PAIRS[method].history_values * states) + 2 * states) for c in capacities}
+    assert longer.history_bytes in held and longer.steps > flat_adaptive.HISTORY_FIRST_BLOCK
+    # the memory estimate before a run counts the first block of the same agents
+    model = FlatNetwork(net, None)
+    estimate = run_bytes(model, plan_record(model, None), 61, method=method)
+    assert estimate["delay history"] == min(held)
 
 
 def test_scenarios_and_the_cli_run_adaptive_methods(tmp_path):

@@ -189,15 +189,15 @@ def test_an_adaptive_history_that_outgrows_the_memory_stops_the_run_with_its_siz
     out-of-memory kill."""
     model = FlatNetwork(tree, None)
     plan = plan_record(model, Record.of("summary"))
-    rest = run_bytes(model, plan, 31, method="dopri5")
-    free = simulate(tree, 0.3, engine="flat", method="dopri5", output_step=0.01, record=Record.of("summary"))
+    rest = run_bytes(model, plan, 61, method="dopri5")
+    free = simulate(tree, 0.6, engine="flat", method="dopri5", output_step=0.01, record=Record.of("summary"))
     needed = free.history_bytes
-    # room for the estimate and the history's first block (64 steps), not for the steps of 0.3 s that it keeps
+    # room for the estimate and the history's first block (64 steps), not for the ~140 steps of 0.6 s it keeps
     monkeypatch.setenv("AFSMC_MEMORY_LIMIT", str(rest.total + needed // 4))
     with pytest.raises(MemoryEstimateError, match=r"the dopri5 delay history outgrew the memory this run may take at "
                                                   r"t = [0-9.e-]+ s: it keeps every step back to the longest two-level "
                                                   r"delay \([0-9.]+ s\) for [0-9]+ agents"):
-        simulate(tree, 0.3, engine="flat", method="dopri5", output_step=0.01, record=Record.of("summary"))
+        simulate(tree, 0.6, engine="flat", method="dopri5", output_step=0.01, record=Record.of("summary"))
     monkeypatch.setenv("AFSMC_MEMORY_LIMIT", str(rest.total + 4 * needed))
-    again = simulate(tree, 0.3, engine="flat", method="dopri5", output_step=0.01, record=Record.of("summary"))
+    again = simulate(tree, 0.6, engine="flat", method="dopri5", output_step=0.01, record=Record.of("summary"))
     np.testing.assert_array_equal(again.outputs, free.outputs)  # a budget that suffices changes nothing

@@ -25,7 +25,11 @@ Unlike ``rk4``, the delays need no common step.
 **Steps** end on the *breakpoints* where the derivatives kink (sums of up to three link delays)
 and on ``t_final``, and are never longer than the shortest positive delay, so that every past time
 asked for is already integrated. The history keeps the accepted points back to the longest
-two-level delay: its memory is set by the delays and the step, not by the horizon.
+two-level delay: its memory is set by the delays and the step, not by the horizon. Both
+extensions are Hermite at the ends of a step, so a step is kept as its start point (plant state
+and derivative, and for ``dopri5`` its ``theta^4`` coefficient; the end point is the next step's
+start): two or three values per plant state and step. No step is kept that starts after the
+horizon less the shortest delay (no link asks for it). The ring grows by half, in place.
 
 **Samples** lie exactly on the output grid ``0, output_step, ..., horizon``
 (:func:`~afsmc_blocks.engines.grid.output_times`; without an output step every ``dt``, then the
@@ -50,7 +54,7 @@ from .driver import Samples, chunk_planner, drive
 from .flat_model import FlatNetwork
 from .grid import output_times
 from .kernel import LONG, P_DOUBLE, P_LONG, KernelNetwork
-from .memory import available_bytes, check_memory, format_bytes, run_bytes
+from .memory import HISTORY_FIRST_BLOCK, available_bytes, check_memory, format_bytes, run_bytes
 from .options import RunOptions, initial_vector
 from .record import RecordPlan, plan_record
 from .result import SimulationResult
@@ -110,11 +114,25 @@ class EmbeddedPair:
             raise ValueError(f"tableau '{self.name}': the weights must sum to 1")
         if len(self.dense) != stages or tuple(sum(row) for row in self.dense) != tuple(self.b):
             raise ValueError(f"tableau '{self.name}': the dense output must end (theta = 1) on the step's result")
+        # the delay history keeps each step as its start point (and a quartic's theta^4 coefficient): the
+        # extension must have the accepted points' derivatives at both ends, k_1 and (FSAL) k_last
+        starts = tuple(row[0] for row in self.dense)
+        ends = tuple(sum((j + 1) * v for j, v in enumerate(row)) for row in self.dense)
+        unit = tuple(int(i == 0) for i in range(stages))
+        if len(self.dense[0]) not in (3, 4) or starts != unit or ends != unit[::-1]:
+            raise ValueError(f"tableau '{self.name}': the dense output must be a cubic or quartic with the "
+                             "derivatives k_1 at theta = 0 and k_last at theta = 1")
 
     @property
     def stages(self) -> int:
         """Number of stages (one fewer new evaluations per step, by FSAL)."""
         return len(self.c)
+
+    @property
+    def history_values(self) -> int:
+        """Values the delay history keeps per plant state and step: ``y`` and ``f`` at its start, and
+        for a quartic extension its ``theta^4`` coefficient."""
+        return len(self.dense[0]) - 1
 
     @property
     def exponent(self) -> float:
@@ -238,7 +256,8 @@ class _Adaptive(ctypes.Structure):
                 ("err_old", ctypes.c_double),
                 *[(k, P_DOUBLE) for k in ("K", "xn", "xq", "dq")],
                 *[(k, ctypes.c_long) for k in ("accepted", "rejected", "evaluations", "cap", "head", "count")],
-                *[(k, P_DOUBLE) for k in ("ht", "hh", "hd")], ("cap_limit", ctypes.c_long)]
+                *[(k, P_DOUBLE) for k in ("ht", "hh", "hd")], ("cap_limit", ctypes.c_long), ("tail", P_DOUBLE),
+                ("t_keep", ctypes.c_double), ("cap_first", ctypes.c_long)]
 
 
 @dataclass
@@ -370,8 +389,12 @@ class AdaptiveRun:
                             d_max=float(taps.xtap_delay.max(initial=0.0)), n_xtap=len(taps.xtap_row), xw=xw,
                             n_ftap=len(taps.ftap_row), n_bp=len(self.arrays["bp"]), n_samples=len(sample_times),
                             t=0.0, h=min(float(first_step), h_max), err_old=1e-4, **offsets)
-        entry = _DOUBLE_BYTES * (2 + (1 + self.ad.deg) * self.ad.hist_width)
-        self.ad.cap_limit = 0 if history_budget is None else max(1, history_budget // entry)
+        entry = _DOUBLE_BYTES * (2 + pair.history_values * self.ad.hist_width)
+        budget = None if history_budget is None else history_budget - 2 * _DOUBLE_BYTES * self.ad.hist_width
+        self.ad.cap_limit = 0 if budget is None else max(1, budget // entry)
+        self.ad.cap_first = HISTORY_FIRST_BLOCK
+        # no tap asks for a time after t_final less the shortest tap delay: later steps are not kept
+        self.ad.t_keep = t_final - float(taps.xtap_delay.min()) if len(taps.xtap_delay) else 0.0
         for name, values in self.arrays.items():
             pointer = P_LONG if values.dtype == LONG else P_DOUBLE
             setattr(self.ad, name, values.ctypes.data_as(pointer))

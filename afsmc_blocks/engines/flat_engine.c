@@ -467,7 +467,16 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
  * shortest positive delay, so every time the history is asked for is already integrated. The
  * history keeps the steps back to the longest two-level delay, in a ring this file allocates and
  * grows (afsmc_adaptive_free releases it) within cap_limit entries, the memory the run may take:
- * beyond it the run stops with NO_MEMORY, which the caller reports with the sizes.
+ * beyond it the run stops with NO_MEMORY, which the caller reports with the sizes. It keeps no step
+ * that starts at or after t_keep (t_final less the shortest tap delay): no tap ever asks for it.
+ *
+ * Both methods' continuous extensions are Hermite at the ends of a step (value and derivative of
+ * the accepted points, flat_adaptive.py checks it), so a step is kept as its start point: the plant
+ * state y and its derivative f there, and for the quartic of dopri5 its theta^4 coefficient c; the
+ * end point is the next step's start (the newest one's is kept in `tail`). Between them
+ * y(t + theta h) = y0 + theta (D + (1 - theta) (r3 + theta (r4 + (1 - theta) c))), D = y1 - y0,
+ * r3 = h f0 - D, r4 = D - h f1 - r3 (Hairer, Norsett & Wanner's form; c = 0 for the cubic of bs23):
+ * two or three values per state and step instead of the four or five of the power form.
  *
  * An x-tap is one (agent, delay D > 0): the agent's own terms at t - D. An f-tap is one (sender,
  * link delay T > 0): the whole packet at t - T, from its x-tap (sender, T) and the x-taps
@@ -510,8 +519,11 @@ typedef struct {
     long accepted, rejected, evaluations;
     /* the ring of accepted points (allocated here) */
     long cap, head, count;
-    double *ht, *hh, *hd;  /* per entry: step start, step size, (1 + deg, hist_width) values */
-    long cap_limit;  /* the most entries the ring may hold with its growth copy (the memory budget); 0: no limit */
+    double *ht, *hh, *hd;  /* per entry: step start, step size, (deg - 1, hist_width) values: y, f[, c] */
+    long cap_limit;  /* the most entries the ring may hold (the memory budget); 0: no limit */
+    double *tail;    /* (2, hist_width): y and f at the end of the newest entry */
+    double t_keep;   /* steps starting at or after it are not kept (no tap asks for them) */
+    long cap_first;  /* the entries of the ring's first block */
 } Adaptive;
 
 enum { STEP_UNDERFLOW = 4, NO_MEMORY = 5 };
@@ -523,57 +535,78 @@ void afsmc_adaptive_free(Adaptive *ad) {
     free(ad->ht);
     free(ad->hh);
     free(ad->hd);
-    ad->ht = ad->hh = ad->hd = NULL;
+    free(ad->tail);
+    ad->ht = ad->hh = ad->hd = ad->tail = NULL;
     ad->cap = ad->count = ad->head = 0;
 }
 
-/* values per history entry: the step's start state and its deg dense-output vectors, for the history's agents */
-static long entry_width(const Adaptive *ad) { return (1 + ad->deg) * ad->hist_width; }
+/* values per history entry, for the history's agents: y and f at the step's start, and for a quartic its c */
+static long entry_width(const Adaptive *ad) { return (ad->deg - 1) * ad->hist_width; }
 
-/* bytes held by the history ring */
+/* bytes held by the history ring and its tail */
 long afsmc_adaptive_history_bytes(const Adaptive *ad) {
-    return ad->cap * (long)sizeof(double) * (2 + entry_width(ad));
+    return (ad->cap * (2 + entry_width(ad)) + (ad->tail ? 2 * ad->hist_width : 0)) * (long)sizeof(double);
 }
 
 static long ring_at(const Adaptive *ad, long i) { return (ad->head + i) % ad->cap; }
 
-/* The accepted step from t of size h: y(t + theta h) = y + sum_j theta^j d_j, d_j = h sum_i P[i][j-1] k_i. */
-static int ring_push(Adaptive *ad, double t, double h, const double *X, const double *K, const Net *net) {
-    const long W = entry_width(ad), S = net->n_state, M = ad->stages, D = ad->deg;
-    if (ad->count == ad->cap) {
-        long cap = ad->cap ? 2 * ad->cap : 64;
-        if (ad->cap_limit > 0 && ad->cap + cap > ad->cap_limit)  /* old and new are held during the copy */
-            cap = ad->cap_limit - ad->cap;
-        if (cap <= ad->count)
-            return NO_MEMORY;
-        double *ht = malloc(sizeof(double) * cap), *hh = malloc(sizeof(double) * cap),
-               *hd = malloc(sizeof(double) * (cap * W + 1));
-        if (!ht || !hh || !hd) {
-            free(ht); free(hh); free(hd);
-            return NO_MEMORY;
+/* Grow the ring (by half, within cap_limit) in place: realloc moves a large block's pages without copying
+ * them, so old and new are not held at once; the wrapped part of the ring is moved after the old end. */
+static int ring_grow(Adaptive *ad) {
+    const long W = entry_width(ad), old = ad->cap;
+    long cap = old ? old + (old > 1 ? old / 2 : 1) : ad->cap_first;
+    if (ad->cap_limit > 0 && cap > ad->cap_limit) cap = ad->cap_limit;
+    if (cap <= ad->count) return NO_MEMORY;
+    double *ht = realloc(ad->ht, sizeof(double) * cap);
+    if (ht) ad->ht = ht;
+    double *hh = realloc(ad->hh, sizeof(double) * cap);
+    if (hh) ad->hh = hh;
+    double *hd = realloc(ad->hd, sizeof(double) * (cap * W + 1));
+    if (hd) ad->hd = hd;
+    if (!ht || !hh || !hd) return NO_MEMORY;  /* what did move is kept: the old entries are all there */
+    if (!ad->tail && !(ad->tail = malloc(sizeof(double) * (2 * ad->hist_width + 1)))) return NO_MEMORY;
+    const long head = ad->head, first = old - head;  /* entries [head, old) come first, then [0, head) */
+    if (head > 0) {
+        if (cap - old >= head) {  /* [0, head) goes after the old end: the ring runs from head to old + head */
+            memcpy(ad->ht + old, ad->ht, sizeof(double) * head);
+            memcpy(ad->hh + old, ad->hh, sizeof(double) * head);
+            memcpy(ad->hd + old * W, ad->hd, sizeof(double) * head * W);
+        } else {  /* [head, old) goes to the new end */
+            memmove(ad->ht + cap - first, ad->ht + head, sizeof(double) * first);
+            memmove(ad->hh + cap - first, ad->hh + head, sizeof(double) * first);
+            memmove(ad->hd + (cap - first) * W, ad->hd + head * W, sizeof(double) * first * W);
+            ad->head = cap - first;
         }
-        for (long i = 0; i < ad->count; i++) {
-            long q = ring_at(ad, i);
-            ht[i] = ad->ht[q];
-            hh[i] = ad->hh[q];
-            memcpy(hd + i * W, ad->hd + q * W, sizeof(double) * W);
-        }
-        free(ad->ht); free(ad->hh); free(ad->hd);
-        ad->ht = ht, ad->hh = hh, ad->hd = hd, ad->cap = cap, ad->head = 0;
     }
+    ad->cap = cap;
+    return OK;
+}
+
+/* The accepted step from t of size h, from X (state and derivative K[0]) to xn (derivative K[M - 1]): its start
+ * point, and for a quartic the theta^4 coefficient of its dense output, c = h sum_i P[i][3] k_i. */
+static int ring_push(Adaptive *ad, double t, double h, const double *X, const double *xn, const double *K,
+                     const Net *net) {
+    if (t >= ad->t_keep) return OK;
+    const long W = entry_width(ad), S = net->n_state, M = ad->stages, D = ad->deg, H = ad->hist_width;
+    int code;
+    if (ad->count == ad->cap && (code = ring_grow(ad)) != OK) return code;
     long q = ring_at(ad, ad->count++);
     ad->ht[q] = t;
     ad->hh[q] = h;
-    double *e = ad->hd + q * W;
+    double *e = ad->hd + q * W, *tail = ad->tail;
+    const double *last = K + (M - 1) * S;
     PARALLEL(net, ad->n_hist)
     for (long s = 0; s < ad->n_hist; s++) {
         const long off = net->z_off[ad->hist_row[s]], nz = ad->hist_nz[s], at = ad->hist_off[s];
         for (long k = 0; k < nz; k++) {
             e[at + k] = X[off + k];
-            for (long j = 0; j < D; j++) {
+            e[H + at + k] = K[off + k];
+            tail[at + k] = xn[off + k];
+            tail[H + at + k] = last[off + k];
+            if (D == 4) {
                 double acc = 0.0;
-                for (long i = 0; i < M; i++) acc += ad->P[i * D + j] * K[i * S + off + k];
-                e[(1 + j) * ad->hist_width + at + k] = h * acc;
+                for (long i = 0; i < M; i++) acc += ad->P[i * D + 3] * K[i * S + off + k];
+                e[2 * H + at + k] = h * acc;
             }
         }
     }
@@ -596,11 +629,12 @@ static void history_state(const Adaptive *ad, long slot, double tau, double *z) 
         if (ad->ht[ring_at(ad, mid)] <= tau) lo = mid; else hi = mid;
     }
     const long q = ring_at(ad, lo), off = ad->hist_off[slot], nz = ad->hist_nz[slot], H = ad->hist_width;
-    const double theta = (tau - ad->ht[q]) / ad->hh[q], *e = ad->hd + q * entry_width(ad);
+    const double h = ad->hh[q], theta = (tau - ad->ht[q]) / h, *e = ad->hd + q * entry_width(ad);
+    const double *end = lo + 1 < ad->count ? ad->hd + ring_at(ad, lo + 1) * entry_width(ad) : ad->tail;
     for (long k = 0; k < nz; k++) {
-        double acc = 0.0;
-        for (long j = ad->deg; j >= 1; j--) acc = (acc + e[j * H + off + k]) * theta;
-        z[k] = e[off + k] + acc;
+        const double y0 = e[off + k], d = end[off + k] - y0, r3 = h * e[H + off + k] - d;
+        const double r4 = d - h * end[H + off + k] - r3, c = ad->deg == 4 ? e[2 * H + off + k] : 0.0;
+        z[k] = y0 + theta * (d + (1.0 - theta) * (r3 + theta * (r4 + (1.0 - theta) * c)));
     }
 }
 
@@ -773,7 +807,7 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         /* accepted */
         const double t_new = lands ? bp : t + h;
         if (lands) ad->bp_next++;
-        if ((code = ring_push(ad, t, t_new - t, X, K, net)) != OK) return code;
+        if ((code = ring_push(ad, t, t_new - t, X, xn, K, net)) != OK) return code;
         store_fine(net, t_new, progress);  /* the last stage's evaluation is at (t_new, xn): the pairs are FSAL */
         /* the samples in (t, t_new]: the dense output of the step, evaluated there */
         while (ad->sample_next < ad->n_samples && ad->t_samples[ad->sample_next] <= t_new + eps) {

@@ -23,12 +23,14 @@ import numpy as np
 from ..errors import MemoryEstimateError
 
 __all__ = ["MemoryEstimate", "run_bytes", "diagram_bytes", "build_bytes", "available_bytes", "check_memory",
-           "format_bytes", "BUILD_BYTES_PER_AGENT", "BUILD_BYTES_PER_LINK"]
+           "format_bytes", "BUILD_BYTES_PER_AGENT", "BUILD_BYTES_PER_LINK", "HISTORY_FIRST_BLOCK"]
 
 #: Memory of building a network and flattening it, per agent and per link (measured: 350 MB for 10^5
 #: quadrotors on a star, with the agents' specs, the scenario data and the flat layout).
 BUILD_BYTES_PER_AGENT = 3500
 BUILD_BYTES_PER_LINK = 600
+#: Steps an adaptive method's delay history holds before it first grows (then by half each time).
+HISTORY_FIRST_BLOCK = 64
 _DOUBLE = 8
 
 
@@ -106,11 +108,15 @@ def run_bytes(model, plan, samples: int, *, ring_steps=None, method: str | None 
         estimate["stages"] = 7 * S * _DOUBLE
     else:
         stages = 7 if method == "dopri5" else 4
-        degree = 4 if method == "dopri5" else 3
+        values = 3 if method == "dopri5" else 2  # per plant state and step (EmbeddedPair.history_values)
         nz = int(model.plant_states.max(initial=0))
         estimate["stages"] = (stages + 5) * S * _DOUBLE
         estimate["taps"] = ((N + 2 * L) * (10 * n + 3 * n * n + m + 16 + nz) + L * 13 * n + N * 5 * n) * _DOUBLE
-        estimate["delay history"] = 64 * (2 + (1 + degree) * N * nz) * _DOUBLE  # its first block (it grows)
+        # the plant states of the senders of delayed links and of their in-neighbours, in the first block (it grows)
+        senders = np.unique(model.sender[model.delay > 0])
+        kept = np.union1d(senders, model.sender[np.isin(model.receiver, senders)]).astype(int)
+        width = int(model.plant_states[kept].sum())
+        estimate["delay history"] = (HISTORY_FIRST_BLOCK * (2 + values * width) + 2 * width) * _DOUBLE
     return estimate
 
 
