@@ -4,6 +4,7 @@ Run from the repository root (the numbers of docs/performance.md, section "Where
 
     .venv/bin/python benchmarks/bench_fast.py startup [--baseline OTHER/.venv/bin/afsmc]   # ~3 min
     .venv/bin/python benchmarks/bench_fast.py scale                                      # ~1 h on 2 shared cores
+    .venv/bin/python benchmarks/bench_fast.py scale --sizes 100000 --graphs star --methods dopri5   # some rows
     .venv/bin/python benchmarks/bench_fast.py table                                      # the tables, from the file
 
 ``startup`` times, each in a fresh process and side by side in one run: ``afsmc --help``, ``afsmc run
@@ -125,7 +126,7 @@ def run_case(n: int, kind: str, method: str, horizon: float, threads: int) -> di
     from afsmc_blocks.engines.grid import delay_steps, fixed_grid
     from afsmc_blocks.engines.memory import available_bytes, format_bytes, run_bytes
     from afsmc_blocks.engines.record import plan_record
-    from afsmc_blocks.errors import MemoryEstimateError
+    from afsmc_blocks.errors import MemoryEstimateError, SimulationDivergedError
     from afsmc_blocks.scenario import load_scenario
 
     start, cpu = time.perf_counter(), time.process_time()
@@ -149,6 +150,8 @@ def run_case(n: int, kind: str, method: str, horizon: float, threads: int) -> di
                           output_step=scenario.output_step, record=scenario.record, threads=threads)
     except MemoryEstimateError as exc:
         return {**row, "refused": str(exc), "available": format_bytes(available_bytes() or 0)}
+    except SimulationDivergedError as exc:
+        return {**row, "diverged": str(exc), "run_wall_s": None}
     row |= {"run_wall_s": time.perf_counter() - start, "run_cpu_s": time.process_time() - cpu,
             "rhs_evaluations": result.rhs_evaluations, "steps": result.steps, "rejected_steps": result.rejected_steps,
             "history_bytes": result.history_bytes, "E_final": float(result["sync_error"][-1]),
@@ -208,8 +211,10 @@ def table(report: dict) -> str:
                   "µs per agent-eval | peak RSS | E(t_f) | load before |",
                   "|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
         for r in rows:
-            if "refused" in r or "error" in r:
-                why = r.get("refused", r.get("error", ""))[:160]
+            if "refused" in r or "error" in r or "diverged" in r:
+                # a failed process's last line is its error; a diverged run says where
+                why = r.get("refused") or r.get("diverged") or r["error"].strip().splitlines()[-1]
+                why = why[:160].replace("|", "\\|")  # a bar would end the table's cell
                 lines.append(f"| {r['N']} | {r['graph']} | {r['method']} | {r['horizon_s']:g} | {r['threads']} | "
                              f"{_fmt(r.get('build_wall_s'), '.1f')} | not run: {why} | | | | | | {r['load_before']} |")
                 continue
@@ -219,7 +224,7 @@ def table(report: dict) -> str:
                          f"{r['peak_rss_bytes'] / 2**30:.2f} GiB | {r['E_final']:.2e} | {r['load_before']} |")
         pairs = {}
         for r in rows:
-            if "run_wall_s" in r:
+            if r.get("run_wall_s") is not None:
                 pairs.setdefault((r["N"], r["graph"], r["method"], r["horizon_s"]), {})[r["threads"]] = r
         lines += ["", "| N | graph | method | horizon s | wall 1 thread | wall 2 threads | speed-up |",
                   "|---:|---|---|---:|---:|---:|---:|"]
@@ -243,6 +248,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("case", nargs="*", help="for 'case': N graph method horizon threads")
     parser.add_argument("--baseline", help="another installation's afsmc, for the startup comparison")
     parser.add_argument("--sizes", type=int, nargs="*", help="scale: only these N")
+    parser.add_argument("--graphs", nargs="*", help="scale: only these graphs (star, random_tree)")
+    parser.add_argument("--methods", nargs="*", help="scale: only these methods (rk4, dopri5)")
     parser.add_argument("--out", default=str(RESULTS))
     args = parser.parse_args(argv)
     if args.part == "case":
@@ -254,7 +261,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.part == "startup":
         report["startup"] = startup(args.baseline)
     elif args.part == "scale":
-        cases = [c for c in CASES if not args.sizes or c[0] in args.sizes]
+        cases = [c for c in CASES if (not args.sizes or c[0] in args.sizes) and (not args.graphs or c[1] in args.graphs)
+                 and (not args.methods or c[2] in args.methods)]
         key = ("N", "graph", "method", "horizon_s", "threads")
         kept = [r for r in report.get("scale", []) if tuple(r[k] for k in key) not in set(cases)]
 
