@@ -40,7 +40,6 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import defaults
-from .controllers import controller_state_names
 from .digits import format_error
 from .engines import SimulationResult, simulate
 from .engines.record import Record, summary_labels
@@ -147,9 +146,7 @@ def _weight_labels(network: Network) -> list[str]:
             if role is not None and role.kind == "controller":
                 labels += [f"{name}_{state}" for state in block.state_labels]
         return labels
-    n = len(network.reference)
-    return [f"afsmc{i}_{state}" for i in range(1, network.n_agents + 1)
-            for state in controller_state_names(n, network.controller_settings(i).basis)]
+    return [label for i in range(1, network.n_agents + 1) for label in network.agent_state_labels(i, "controller")]
 
 
 def _matched(a: SimulationResult, b: SimulationResult) -> tuple[np.ndarray, np.ndarray]:

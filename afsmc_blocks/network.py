@@ -257,6 +257,24 @@ class Network:
         """The settings of agent ``agent``'s controller (its own, else the network's)."""
         return self.agents[agent - 1].settings or self.settings
 
+    def agent_state_labels(self, agent: int, part: str = "both") -> list[str]:
+        """The state labels of agent ``agent``'s blocks as :func:`build_network` makes them, without making them:
+        ``plant<i>_<state>`` then ``afsmc<i>_<state>`` (the controller's adaptive weights).
+
+        Parameters
+        ----------
+        agent : int
+            From 1.
+        part : {"both", "plant", "controller"}
+            Which block's labels.
+        """
+        from .controllers import controller_state_names
+
+        plant = [f"plant{agent}_{name}" for name in self.agents[agent - 1].plant.state_names]
+        controller = [f"afsmc{agent}_{name}" for name in
+                      controller_state_names(len(self.reference), self.controller_settings(agent).basis)]
+        return {"both": plant + controller, "plant": plant, "controller": controller}[part]
+
     def _repr_png_(self) -> bytes:
         """The picture of the network (:mod:`afsmc_blocks.network_picture`): what a notebook shows."""
         from .network_picture import network_png

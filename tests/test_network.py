@@ -7,6 +7,7 @@ import pytest
 
 from afsmc_blocks import paper
 from afsmc_blocks.errors import AgentCountError, DelayError
+from afsmc_blocks.fuzzy import gaussian_basis
 from afsmc_blocks.graph import chain, star
 from afsmc_blocks.network import AgentSpec, build_network, display_name, signal_label
 from afsmc_blocks.plants import quadrotor, rip
@@ -34,6 +35,23 @@ def test_blocks_and_signal_names():
     # the diagram wires the link between the right controllers
     table = net.system.connection_table
     assert callable(table)
+
+
+def test_state_labels_are_named_without_making_the_blocks():
+    """Agents with their own settings (another basis): the labels the network names before any block exists are
+    those of the blocks it then makes, and of the diagram."""
+    own = ControllerSettings(basis=gaussian_basis(centres=[-1.0, 0.0, 1.0], sigma=0.5))  # MF0..MF2
+    specs = [AgentSpec(quadrotor(), z0, settings=own if k == 1 else None)
+             for k, z0 in enumerate(paper.QUADROTOR_INITIAL)]
+    net = build_network(chain(3), specs, reference=[1.0, 1.0])
+    named = {i: net.agent_state_labels(i) for i in (1, 2, 3)}
+    assert not net.has_blocks
+    for i in (1, 2, 3):
+        plant = [f"plant{i}_{s}" for s in net.blocks[f"plant{i}"].state_labels]
+        controller = [f"afsmc{i}_{s}" for s in net.blocks[f"afsmc{i}"].state_labels]
+        assert named[i] == plant + controller
+        assert net.agent_state_labels(i, "plant") == plant and net.agent_state_labels(i, "controller") == controller
+    assert [label for i in (1, 2, 3) for label in named[i]] == list(net.system.state_labels)
 
 
 def test_links_follow_the_graph():

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controllers import AFSMCLaw, controller_state_names, initial_controller_state
+from ..controllers import AFSMCLaw, initial_controller_state
 from ..errors import SimulationDivergedError
 from ..network import Network
 from ..plants.base import Plant
@@ -262,10 +262,7 @@ class FlatNetwork:
         ----------
         agent : int
         """
-        spec = self.network.agents[agent - 1]
-        names = [f"plant{agent}_{name}" for name in spec.plant.state_names]
-        return names + [f"afsmc{agent}_{name}" for name in
-                        controller_state_names(self.n, self.settings_of[agent - 1].basis)]
+        return self.network.agent_state_labels(agent)
 
     @functools.cached_property
     def output_labels(self) -> list[str]:
