@@ -12,6 +12,11 @@ export-fmu``) is written the same way (:func:`output_file`: a temporary sibling 
 path that cannot be written is refused at once (:class:`OutputPathError`, naming the option and the
 value) rather than after a long simulation.
 
+A process killed outright (``kill -9``, a power cut) cannot clean up after itself. The next command
+that writes the same output does it (:func:`recover_abandoned`): the temporary siblings of processes
+that no longer exist are removed, and a previous folder that such a process had renamed aside, killed
+before it could rename the new one in, is put back.
+
 Only an earlier output is ever replaced: an existing folder must be empty or hold the file that
 marks the command's output (``metrics.json`` for a run, ``analysis.json``, ``report.md``), so that
 ``--out`` given a folder of other files is refused rather than emptied.
@@ -20,6 +25,7 @@ marks the command's output (``metrics.json`` for a run, ``analysis.json``, ``rep
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import shutil
 import tempfile
@@ -28,7 +34,7 @@ from pathlib import Path
 
 from .errors import AFSMCError
 
-__all__ = ["OutputPathError", "check_folder", "check_file", "output_folder", "output_file"]
+__all__ = ["OutputPathError", "check_folder", "check_file", "output_folder", "output_file", "recover_abandoned"]
 
 
 class OutputPathError(AFSMCError, ValueError):
@@ -156,6 +162,49 @@ def _remove_empty(folders: list[Path]) -> None:
             return
 
 
+def _process_exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def recover_abandoned(path) -> list[Path]:
+    """Clean up after commands killed while writing ``path``: remove their temporary siblings
+    (``.<name>.partial-<pid>``) and put back a previous folder they had renamed aside
+    (``.<name>.previous-<pid>``) when ``path`` itself is missing; siblings of running processes are left.
+
+    Parameters
+    ----------
+    path : path-like
+        The output folder or file.
+
+    Returns
+    -------
+    list of Path
+        The siblings removed or put back.
+    """
+    target = Path(path)
+    if not target.parent.is_dir():
+        return []
+    handled = []
+    for kind in ("previous", "partial"):  # a previous folder first: it is put back only where nothing stands
+        prefix = f".{target.name}.{kind}-"
+        for sibling in sorted(target.parent.glob(f"{glob.escape(prefix)}*")):
+            pid = sibling.name[len(prefix):]
+            if not pid.isdigit() or int(pid) == os.getpid() or _process_exists(int(pid)):
+                continue
+            if kind == "previous" and not target.exists() and not target.is_symlink():
+                os.rename(sibling, target)  # killed between its two renames: the previous output, whole
+            else:
+                _remove(sibling)
+            handled.append(sibling)
+    return handled
+
+
 def _replace_folder(temporary: Path, target: Path) -> None:
     """Put ``temporary`` in place of ``target``: the old one aside, the new one in, the old one deleted."""
     if not target.exists():
@@ -196,6 +245,7 @@ def output_folder(path, marker: str | None = None) -> Iterator[Path]:
     :class:`KeyboardInterrupt`) the temporary folder is removed, and so are the parents it created, and
     ``path`` is left as it was.
     """
+    recover_abandoned(path)
     target = check_folder(path, "output folder", marker)
     created = _make_parents(target.parent)
     temporary = target.parent / f".{target.name}.partial-{os.getpid()}"
@@ -230,6 +280,7 @@ def output_file(path) -> Iterator[Path]:
     parents created for it) are removed and an existing file at ``path`` is left as it was.
     """
     target = Path(path)
+    recover_abandoned(target)
     created = _make_parents(target.parent)
     temporary = target.parent / f".{target.name}.partial-{os.getpid()}"
     _remove(temporary)

@@ -71,6 +71,44 @@ def test_a_failed_or_interrupted_write_leaves_the_previous_folder_and_nothing_el
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
+def _dead_pid() -> int:
+    """The id of a process that has ended (reaped: no process has it until the system reuses it)."""
+    proc = subprocess.Popen([sys.executable, "-c", "pass"])
+    proc.wait()
+    return proc.pid
+
+
+def test_what_a_killed_command_left_is_cleaned_up_by_the_next_one(tmp_path):
+    """kill -9 inside the transaction: a half-written temporary folder, or the previous folder renamed aside
+    with the new one not yet in. The next write of the same output removes the one and puts the other back;
+    the siblings of a running process and of other outputs are left alone."""
+    dead, alive = _dead_pid(), os.getppid()
+    before = _old_run(tmp_path / "aside")
+    os.rename(tmp_path / "aside", tmp_path / f".out.previous-{dead}")  # killed between the two renames
+    (tmp_path / f".out.partial-{dead}").mkdir()
+    (tmp_path / f".out.partial-{dead}" / "metrics.json").write_text("{}")
+    (tmp_path / f".out.partial-{alive}").mkdir()  # a command writing the same output right now
+    (tmp_path / f".other.partial-{dead}").mkdir()
+    with pytest.raises(RuntimeError), output_folder(tmp_path / "out", "metrics.json") as folder:
+        raise RuntimeError("this write fails too")
+    assert _tree(tmp_path / "out") == before  # the previous output is back, whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [".other.partial-" + str(dead), f".out.partial-{alive}", "out"])
+    with output_folder(tmp_path / "out", "metrics.json") as folder:
+        (folder / "metrics.json").write_text("{}")
+    assert _tree(tmp_path / "out") == {"metrics.json": b"{}"}
+    # a file's temporary sibling, and an aside folder of a finished replacement (the new output is in place)
+    (tmp_path / f".agent.fmu.partial-{dead}").write_bytes(b"half")
+    with output_file(tmp_path / "agent.fmu") as file:
+        file.write_bytes(b"PK")
+    (tmp_path / f".out.previous-{dead}").mkdir()
+    with output_folder(tmp_path / "out", "metrics.json") as folder:
+        (folder / "metrics.json").write_text("[]")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [".other.partial-" + str(dead), f".out.partial-{alive}", "agent.fmu", "out"])
+    assert (tmp_path / "out" / "metrics.json").read_text() == "[]"
+
+
 def test_only_an_earlier_output_or_an_empty_folder_is_replaced(tmp_path):
     (tmp_path / "empty").mkdir()
     with output_folder(tmp_path / "empty", marker="metrics.json") as folder:
@@ -537,6 +575,23 @@ def test_an_interrupted_analysis_or_report_leaves_the_previous_one(tmp_path, com
     assert proc.stderr.rstrip().endswith(f"afsmc: interrupted by {name}; nothing written, the output is as it was")
     assert "Traceback" not in proc.stderr and _tree(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "stderr.txt"]
+
+
+@pytest.mark.slow
+def test_a_run_killed_outright_is_cleaned_up_by_the_next_run(tmp_path):
+    """kill -9 cannot be caught: the killed run leaves its temporary folder, the next run of the same folder
+    removes it. (30 000 samples take seconds to write: the kill falls while the folder is being written.)"""
+    out = tmp_path / "run"
+    before = _old_run(out)
+    argv = ["run", "quadrotor_paper", "--out", str(out), "--set", "simulation.horizon=30", "--set",
+            "simulation.output_step=0.001"]
+    proc = _signal_when(argv, tmp_path,
+                        signal.SIGKILL, lambda err: any(p.name.startswith(".run.partial-") for p in tmp_path.iterdir()))
+    assert proc.returncode == -signal.SIGKILL and _tree(out) == before
+    assert any(p.name.startswith(".run.partial-") for p in tmp_path.iterdir())
+    assert main(["run", "quadrotor_paper", "--out", str(out), *SHORT]) == EXIT_OK
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run", "stderr.txt"]
+    assert json.loads((out / "metrics.json").read_text())["status"] == "complete"
 
 
 def test_main_runs_outside_the_main_thread(tmp_path):
