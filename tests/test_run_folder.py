@@ -303,6 +303,21 @@ def test_a_divergence_carries_the_samples_up_to_the_blow_up(engine, backend, met
     assert partial.output_labels == before.output_labels and not partial.interrupted
 
 
+@pytest.mark.parametrize("method", ["bdf", "radau"])
+def test_an_implicit_method_s_divergence_carries_its_samples_too(method):
+    """The implicit methods (Padé links): the samples before the failed step, as a run to the last of them."""
+    net = paper.rip_network(settings=ControllerSettings(adaptive_sign="paper"), delay_model="pade")
+    with pytest.raises(SimulationDivergedError) as info:
+        simulate(net, 1.0, method=method, output_step=0.01)
+    partial = info.value.partial
+    assert partial is not None and len(partial.t) >= 5 and partial.t[-1] <= info.value.time
+    assert np.isfinite(partial.outputs).all() and np.isfinite(partial.states).all()
+    before = simulate(net, float(partial.t[-1]), method=method, output_step=0.01)
+    np.testing.assert_array_equal(partial.t, before.t)
+    np.testing.assert_allclose(partial.states, before.states, rtol=1e-4, atol=1e-6)
+    assert partial.output_labels == before.output_labels and partial.method == method
+
+
 def test_a_divergence_keeps_what_the_run_keeps():
     net = paper.rip_network(settings=ControllerSettings(adaptive_sign="paper"))
     record = Record(signals=("x1",), agents=(1, 3), links=False, states=False)

@@ -23,6 +23,7 @@ import numpy as np
 from .. import defaults
 from ..delay import ExactDelay
 from ..errors import SimulationDivergedError
+from .driver import Samples
 from .evaluator import DiagramEvaluator
 from .events import EVENT_TOLERANCE
 from .grid import output_times
@@ -205,6 +206,11 @@ def run_stiff(model, t_final: float, options: RunOptions) -> SimulationResult:
                 while k < grid.size:
                     emit(grid[k], x)
                     k += 1
+    except SimulationDivergedError as exc:  # raised again with the samples up to the blow-up
+        mean_step = (times[-1] if times else t_final) / max(count["steps"], 1)
+        Samples(times, outs, states, interrupted=False, evaluations=count["rhs"], diverged=exc).result(
+            system.output_labels, system.state_labels, mean_step, method=options.method, steps=count["steps"],
+            rhs_evaluations=count["rhs"], engine="blocks")
     finally:
         events.engage(False)
     mean_step = (times[-1] if times else t_final) / max(count["steps"], 1)
