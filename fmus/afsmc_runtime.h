@@ -54,18 +54,19 @@ static void snapshot_refresh(Snapshot *s) {
     }
 }
 
-/* evaluate, then check the model's domain and that every derivative is finite: 0, or -1 with the reason */
-static int snapshot_check(Snapshot *s, char *why, size_t size) {
+/* evaluate at time t (the snapshot's, or a stage's inside a step), then check the model's domain and that
+ * every derivative is finite: 0, or -1 with the reason */
+static int snapshot_check(Snapshot *s, double t, char *why, size_t size) {
     int k;
     snapshot_refresh(s);
     k = model_domain_violation(s->r);
     if (k >= 0) {
-        snprintf(why, size, "t = %g: %s", s->time, DOMAIN_MESSAGES[k]);
+        snprintf(why, size, "t = %g: %s", t, DOMAIN_MESSAGES[k]);
         return -1;
     }
     for (k = 0; k < N_STATES; k++) {
         if (!isfinite(s->r[DERIVATIVE_VR[k]])) {
-            snprintf(why, size, "t = %g: %s is not finite (the model diverged)", s->time, NAMES[DERIVATIVE_VR[k]]);
+            snprintf(why, size, "t = %g: %s is not finite (the model diverged)", t, NAMES[DERIVATIVE_VR[k]]);
             return -1;
         }
     }
@@ -99,7 +100,7 @@ static int stage(Snapshot *s, StageInputs inputs, void *context, double tau, con
         return -1;
     }
     s->dirty = 1;
-    if (snapshot_check(s, why, size) != 0) return -1;
+    if (snapshot_check(s, s->time + tau, why, size) != 0) return -1;
     for (k = 0; k < N_STATES; k++) dx[k] = s->r[DERIVATIVE_VR[k]];
     return 0;
 }

@@ -47,7 +47,7 @@ static fmi2Status fail(Instance *inst, const char *function, const char *why) {
 /* evaluate and check (afsmc_runtime.h); a failure is logged */
 static fmi2Status evaluate_checked(Instance *inst, const char *function) {
     char why[256];
-    if (snapshot_check(&inst->s, why, sizeof why) == 0) return fmi2OK;
+    if (snapshot_check(&inst->s, inst->s.time, why, sizeof why) == 0) return fmi2OK;
     logf_(inst, fmi2Error, "logStatusError", "%s: %s", function, why);
     return fmi2Error;
 }

@@ -60,7 +60,7 @@ static fmi3Status not_provided(fmi3Instance instance, const char *function) {
 
 static fmi3Status evaluate_checked(Instance *inst, const char *function) {
     char why[256];
-    if (snapshot_check(&inst->s, why, sizeof why) == 0) return fmi3OK;
+    if (snapshot_check(&inst->s, inst->s.time, why, sizeof why) == 0) return fmi3OK;
     return fail(inst, function, why);
 }
 

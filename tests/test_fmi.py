@@ -30,6 +30,7 @@ from afsmc_blocks.fmi import (
     UnsupportedFMIVersionError,
     build_delay_link,
     cosimulate,
+    export_agents,
     export_fmu,
     export_ssp,
     import_fmu,
@@ -497,6 +498,30 @@ def test_cosimulation_rejects_a_step_that_does_not_divide_the_delay(built):
 
     with pytest.raises(DelayError, match="communication step"):
         cosimulate(built.net, 0.5, communication_step=0.03, fmus=built.agents)
+
+
+def test_a_failed_fmu_step_carries_the_samples_before_it(tmp_path):
+    """The paper's sign of the adaptive law makes the pendulums fall (docs/theory.md §5): the agent FMU's step
+    fails at the stage that leaves the model's domain, naming that time, and the divergence carries every
+    sample before it, the same numbers as a co-simulation that ends there."""
+    import re
+
+    from afsmc_blocks.controllers import ControllerSettings
+    from afsmc_blocks.errors import SimulationDivergedError
+
+    net = paper.rip_network(settings=ControllerSettings(adaptive_sign="paper"))
+    fmus = export_agents(net, tmp_path)
+    with pytest.raises(SimulationDivergedError, match="its FMU failed") as info:
+        cosimulate(net, 1.0, communication_step=0.01, output_step=0.01, fmus=fmus)
+    partial = info.value.partial
+    start, stage = map(float, re.search(r"substep from t = ([0-9.e-]+): t = ([0-9.e-]+): ", str(info.value)).groups())
+    assert info.value.time <= start <= stage < start + 1e-3 + 1e-12  # inside the failing substep (rk4_step 1 ms)
+    assert partial is not None and partial.engine == "fmu" and partial.t[-1] == info.value.time
+    assert np.isfinite(partial.outputs).all() and np.isfinite(partial.states).all()
+    before = cosimulate(net, float(partial.t[-1]), communication_step=0.01, output_step=0.01, fmus=fmus)
+    np.testing.assert_array_equal(partial.t, before.t)
+    np.testing.assert_array_equal(partial.outputs, before.outputs)
+    np.testing.assert_array_equal(partial.states, before.states)
 
 
 # ----------------------------------------------------------------------------- SSP

@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..engines import Engine, SimulationResult
+from ..engines.driver import Samples
 from ..engines.grid import ON_GRID, delay_steps, output_times
 from ..engines.options import RunOptions
 from ..engines.ring import DelayRing
@@ -262,7 +263,7 @@ def _run(network, fmus, h, n_steps, sample_steps, linear, times_out) -> Simulati
 
     wiring.record(0, current, start=True)
     pick = {"out": 0, "in": 1, "state": 2}
-    termination = ""
+    termination, failure = "", None
     for n in range(n_steps + 1):
         settle(n, len(fmus) + 2 if (n == 0 or wiring.instant) else 1)
         wiring.record(n, current, start=n == 0)
@@ -279,17 +280,18 @@ def _run(network, fmus, h, n_steps, sample_steps, linear, times_out) -> Simulati
             try:
                 step = fmu.do_step(h)
             except FMUCallError as exc:
-                raise SimulationDivergedError(n * h, i, f"its FMU failed: {exc}") from None
+                failure = SimulationDivergedError(n * h, i, f"its FMU failed: {exc}")
+                break
             if step.status == "terminated" and not termination:
                 termination = (f"agent {i}: {fmu.termination}; the results end at the last communication point "
                                f"before, t = {n * h:.9g} s")
-        if termination:
+        if termination or failure:
             break
-    return SimulationResult(t=np.array(times), outputs=np.array(outs), states=np.array(states),
-                            output_labels=[lab for lab, *_ in out_labels],
-                            state_labels=[lab for lab, *_ in state_labels], step=h, engine="fmu",
-                            history_bytes=sum(ring.nbytes for ring in wiring.rings.values()),
-                            terminated=bool(termination), termination=termination)
+    # a failed step raises its divergence with the samples before it
+    return Samples(times, outs, states, interrupted=False, evaluations=0, diverged=failure).result(
+        [lab for lab, *_ in out_labels], [lab for lab, *_ in state_labels], h, engine="fmu",
+        history_bytes=sum(ring.nbytes for ring in wiring.rings.values()), terminated=bool(termination),
+        termination=termination)
 
 
 def _unsupported(network) -> str | None:
