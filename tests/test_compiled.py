@@ -12,6 +12,7 @@ from afsmc_blocks import graph, paper, simulate, simulate_flat
 from afsmc_blocks.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from afsmc_blocks.controllers import ControllerSettings
 from afsmc_blocks.engines import flat_c, kernel, resolve_backend
+from afsmc_blocks.engines.flat_model import FlatNetwork
 from afsmc_blocks.errors import CompiledBackendError, SimulationDivergedError, SingularPhiError
 from afsmc_blocks.network import AgentSpec, build_network
 from afsmc_blocks.plants import quadrotor, rip
@@ -142,6 +143,18 @@ def test_unsupported_networks_and_missing_compiler(monkeypatch):
     with pytest.raises(CompiledBackendError, match="no C compiler: 'no-such-compiler' is not installed"):
         simulate_flat(net, 0.1, backend="c")
     assert resolve_backend(net) == "numpy" and simulate_flat(net, 0.01).backend == "numpy"
+
+
+def test_the_kernel_refuses_agents_whose_states_do_not_follow_each_other():
+    """The kernel forms, copies and checks each agent's states X[z_off .. c_off + nc) in one piece, and takes the
+    largest error ratio agent by agent in state order: a layout with the controller states before the plant's is
+    refused, not integrated with states left out."""
+    model = FlatNetwork(paper.quadrotor_network(), None)
+    kernel.KernelNetwork(model, 1e-3)  # build_network's layout
+    group = model.groups[0]
+    group.z, group.c = group.c, group.z
+    with pytest.raises(CompiledBackendError, match="plant then controller, do not follow each other in agent order"):
+        kernel.KernelNetwork(model, 1e-3)
 
 
 def test_kernels_are_cached_and_do_not_depend_on_the_network_size(tmp_path, monkeypatch):

@@ -28,10 +28,20 @@
  * states run on net->threads threads in networks of at least AFSMC_THREAD_MIN agents. Every item is
  * computed by the same operations whichever thread takes it, each agent sums its incoming links in
  * link order, the checks record a flag per item and the first flagged item in evaluation order is
- * reported, and the summary is summed by one thread: the results are bit-identical to one thread.
+ * reported, the adaptive methods' largest error ratio is taken per agent and then over the agents in
+ * state order, and the summary is summed by one thread: the results are bit-identical to one thread.
+ *
+ * Memory: at 10^5 agents the stage vectors and work rows are hundreds of MiB, and a pass over them is
+ * bound by the memory's bandwidth, which a second core hardly raises. So an evaluation in which no link
+ * delivers a packet of the same evaluation (every link delayed: the adaptive methods' steps, RK4 without
+ * T = 0 links) is one pass over the agents, each evaluated whole (own terms, received x-parts and s,
+ * control, derivative) while its rows are in the cache; an adaptive stage forms each agent's stage state
+ * just before its own terms and, at the last stage, its error ratio just after its derivative; and an
+ * accepted step copies its new state and derivative and checks them agent by agent in one pass.
  */
 
 #include <math.h>
+#include <stddef.h>
 
 /* the four vector updates of the RK4 step run on the kernel's threads too (see PARALLEL below) */
 #define AFSMC_RK4_PARALLEL AFSMC_PRAGMA(omp parallel for schedule(dynamic, 4096) num_threads(afsmc_rk4_threads) \
@@ -51,9 +61,12 @@ static int afsmc_rk4_threads = 1;  /* the threads of the RK4 step's vector updat
 #define PARALLEL(net, count) \
     AFSMC_PRAGMA(omp parallel for schedule(dynamic, 256) num_threads((net)->threads) \
                  if ((net)->threads > 1 && (net)->N >= AFSMC_THREAD_MIN && (count) >= AFSMC_THREAD_MIN))
-/* the same, for a loop that sets `var` when any item is bad */
+/* the same, for a loop that sets `var` when any item is bad: of cheap items (PARALLEL_ANY), of agents' evaluations */
 #define PARALLEL_ANY(net, count, var) \
     AFSMC_PRAGMA(omp parallel for schedule(dynamic, 4096) num_threads((net)->threads) reduction(|| : var) \
+                 if ((net)->threads > 1 && (net)->N >= AFSMC_THREAD_MIN && (count) >= AFSMC_THREAD_MIN))
+#define PARALLEL_AGENTS_ANY(net, count, var) \
+    AFSMC_PRAGMA(omp parallel for schedule(dynamic, 256) num_threads((net)->threads) reduction(|| : var) \
                  if ((net)->threads > 1 && (net)->N >= AFSMC_THREAD_MIN && (count) >= AFSMC_THREAD_MIN))
 
 /* Max and Min of the generated code: fmax and fmin (the non-NaN argument wins) without a library call */
@@ -113,6 +126,8 @@ typedef struct {
     const long *fine_rows;
     double *f_out, *scratch;
     double *f_t;  /* the time of each metric row (the adaptive methods' accepted steps; NULL: the fixed steps) */
+    long delayed_only;  /* no link delivers a packet of the current evaluation (set with net->dl) */
+    double *agent_err;  /* (2N) an adaptive step's error ratio per agent row and where (Stage) */
 } Net;
 
 enum { OK = 0, NONFINITE_SIGNALS = 1, SINGULAR_PHI = 2, BAD_STATE = 3 };
@@ -135,16 +150,19 @@ static int all_finite(const double *v, long count) {
  * link at the start), else the ring's packet of m steps earlier at the same stage. */
 static void deliver(Net *net, long step, int stage, int current) {
     const long size = 5 * net->n, now = step % net->ring_len;
-    PARALLEL(net, net->L)
+    int now_packets = current && net->L > 0;
+    PARALLEL_ANY(net, net->L, now_packets)
     for (long l = 0; l < net->L; l++) {
         long m = net->link_steps[l];
         if (current || m == 0) {
+            now_packets = 1;
             net->dl[l] = net->work + net->link_sender[l] * net->ws + net->w_packet;
         } else {
             long slot = now - m < 0 ? now - m + net->ring_len : now - m;
             net->dl[l] = net->ring + ((slot * 4 + stage) * net->n_senders + net->link_slot[l]) * size;
         }
     }
+    net->delayed_only = !now_packets;
 }
 
 /* sum_j a_ij delivered_j[first .. first + count) for receiver row i */
@@ -165,75 +183,168 @@ static long first_flag(const unsigned char *flag, long count) {
     return -1;
 }
 
-/* The network's derivative at (t, X) into xdot, with what every link delivers already in net->dl. */
-static int evaluate(Net *net, double t, const double *X, double *xdot, double *info) {
-    const long n = net->n, N = net->N;
+/* What an adaptive method's stage does around its evaluation, agent by agent, while the agent's rows are in the
+ * cache (an agent's states are X[z_off .. c_off + nc), the agents' ranges tile the state in row order): before
+ * its own terms its stage state X = x0 + sum_{i < terms} (h a_i) K_i (the terms in the order of i, those of
+ * h a_i = 0 left out), and, when err is set, after its derivative the ratio of the error estimate
+ * sum_{i < n_err} (h e_i) K_i to the tolerance atol + rtol max(|x0|, |X|): the largest over its states (the first
+ * of equals; the first NaN ends the search) into err[row] and where, as a double, into err[N + row]. */
+typedef struct {
+    long S, terms, n_err;
+    double h;
+    const double *x0, *K, *a, *e;
+    double *X;
+    double atol, rtol;
+    double *err;
+} Stage;
+
+static inline void stage_state(const Stage *st, long lo, long hi) {
+    const double *restrict x0 = st->x0, *restrict K = st->K;
+    double *restrict X = st->X;
+    for (long k = lo; k < hi; k++) {
+        double v = x0[k];
+        for (long i = 0; i < st->terms; i++) {
+            const double c = st->h * st->a[i];
+            if (c != 0.0) v += c * K[i * st->S + k];
+        }
+        X[k] = v;
+    }
+}
+
+static inline void stage_error(const Stage *st, long row, long N, long lo, long hi) {
+    const double *restrict x0 = st->x0, *restrict K = st->K, *restrict X = st->X;
+    double largest = 0.0, at = -1.0;
+    for (long k = lo; k < hi; k++) {
+        double v = 0.0;
+        for (long i = 0; i < st->n_err; i++) {
+            const double c = st->h * st->e[i];
+            if (c != 0.0) v += c * K[i * st->S + k];
+        }
+        double r = fabs(v) / (st->atol + st->rtol * fmax(fabs(x0[k]), fabs(X[k])));
+        if (r != r) {
+            largest = r, at = (double)k;
+            break;
+        }
+        if (r > largest) largest = r, at = (double)k;
+    }
+    st->err[row] = largest;
+    st->err[N + row] = at;
+}
+
+/* The evaluation of one agent (evaluation position q) in three parts, each 0 when its checks pass: its own terms
+ * (x, w, f1, Jf, Phi; the x-parts of its packet), with its stage state formed first; its received x-parts and s
+ * (slide writes the s part of its packet); its received s, control and derivative (1: non-finite inputs,
+ * 2: singular Phi), then its error ratio. */
+static int agent_own(Net *net, long q, const double *X, const Stage *st) {
+    const long n = net->n, i = net->order[q];
+    const Kind *K = &KINDS[net->kind[i]];
+    if (st) stage_state(st, net->z_off[i], net->c_off[i] + K->nc);
+    double *a = net->work + i * net->ws;
+    const double *pm = net->prm + net->prm_off[i];
+    K->own(X + net->z_off[i], pm, a + net->w_x, a + net->w_w, a + net->w_terms, a + net->w_sh);
+    int bad = !all_finite(a + net->w_x, 4 * n) || !all_finite(a + net->w_w, K->m);
+    double *packet = a + net->w_packet;
+    for (long k = 0; k < 2 * n; k++) packet[k] = a[net->w_x + k];
+    for (long k = 0; k < 2 * n; k++) packet[2 * n + k] = a[net->w_terms + k];
+    return bad;
+}
+
+static int agent_slide(Net *net, long q) {
+    const long n = net->n, i = net->order[q];
+    double *a = net->work + i * net->ws;
+    receive(net, i, 0, 4 * n, a + net->w_R);
+    if (!all_finite(a + net->w_R, 4 * n)) return 1;
+    const Kind *K = &KINDS[net->kind[i]];
+    const double *g = net->prm + net->prm_off[i] + 2 * K->np;
+    K->slide(a + net->w_x, a + net->w_terms, a + net->w_R, g, a + net->w_packet + 4 * n, a + net->w_e);
+    return 0;
+}
+
+static int agent_control(Net *net, long q, const double *X, double *xdot, const Stage *st) {
+    const long n = net->n, i = net->order[q];
+    const Kind *K = &KINDS[net->kind[i]];
+    double *a = net->work + i * net->ws;
+    receive(net, i, 4 * n, n, a + net->w_Rs);
+    if (!all_finite(a + net->w_Rs, n) || !all_finite(X + net->c_off[i], K->nc)) return 1;
+    const double *pm = net->prm + net->prm_off[i], *pt = pm + K->np, *g = pm + 2 * K->np;
+    double tol = g[8 + n];
+    double *ds = a + net->w_ds;
+    K->control(a + net->w_x, a + net->w_terms, a + net->w_R, a + net->w_Rs, X + net->c_off[i], g,
+               a + net->w_u, xdot + net->c_off[i], ds);
+    double scale = 1.0;  /* max |Phi_ij| ** n */
+    for (long k = 0; k < n; k++) scale *= ds[1];
+    if (!isfinite(ds[0]) || fabs(ds[0]) <= tol * scale) return 2;
+    K->dyn(X + net->z_off[i], a + net->w_u, pt, pm, a + net->w_sh, xdot + net->z_off[i]);
+    if (st && st->err) stage_error(st, i, net->N, net->z_off[i], net->c_off[i] + K->nc);
+    return 0;
+}
+
+static int singular_phi(const Net *net, double t, long q, double *info) {
+    const long i = net->order[q];
+    const double *a = net->work + i * net->ws;
+    info[3] = a[net->w_ds];
+    for (long k = 0; k < 4 * net->n; k++) info[4 + k] = a[net->w_x + k];
+    return fail(info, SINGULAR_PHI, t, i);
+}
+
+/* The failure of a fused evaluation from its flags (1: own terms, 2: received x-parts, 3: received s or
+ * controller states, 4: singular Phi), in the order of the three-pass evaluation: the first agent whose own terms
+ * failed, else the first whose received x-parts did, else in the first group with a failed control its first
+ * non-finite input, else its first singular Phi. */
+static int fused_failure(const Net *net, double t, double *info) {
+    const unsigned char *flag = net->flag;
+    long first[5] = {-1, -1, -1, -1, -1};
+    for (long q = 0; q < net->N; q++)
+        if (flag[q] && first[flag[q]] < 0) first[flag[q]] = q;
+    if (first[1] >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[first[1]]);
+    if (first[2] >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[first[2]]);
+    long q = first[3] >= 0 && (first[4] < 0 || first[3] < first[4]) ? first[3] : first[4];
+    long grp = 0;
+    while (net->group_ptr[grp + 1] <= q) grp++;
+    for (long r = q; r < net->group_ptr[grp + 1]; r++)
+        if (flag[r] == 3) return fail(info, NONFINITE_SIGNALS, t, net->order[r]);
+    return singular_phi(net, t, q, info);
+}
+
+/* The network's derivative at (t, X) into xdot, with what every link delivers already in net->dl (and, with st,
+ * the stage's work of each agent around its evaluation; X is then st->X). When no link delivers a packet of this
+ * evaluation (net->delayed_only) each agent is evaluated whole in one pass; else in three passes (own terms,
+ * received x-parts and s, then group by group received s, control and derivative), the checks of a group's inputs
+ * before its control as the numpy engine makes them. */
+static int evaluate(Net *net, double t, const double *X, double *xdot, double *info, const Stage *st) {
+    const long N = net->N;
     unsigned char *flag = net->flag;
     long bad;
-    /* own terms: x, w, f1, Jf, Phi; the x-parts of every packet */
-    PARALLEL(net, N)
-    for (long q = 0; q < N; q++) {
-        long i = net->order[q];
-        const Kind *K = &KINDS[net->kind[i]];
-        double *a = net->work + i * net->ws;
-        const double *pm = net->prm + net->prm_off[i];
-        K->own(X + net->z_off[i], pm, a + net->w_x, a + net->w_w, a + net->w_terms, a + net->w_sh);
-        flag[q] = !all_finite(a + net->w_x, 4 * n) || !all_finite(a + net->w_w, K->m);
-        double *packet = a + net->w_packet;
-        for (long k = 0; k < 2 * n; k++) packet[k] = a[net->w_x + k];
-        for (long k = 0; k < 2 * n; k++) packet[2 * n + k] = a[net->w_terms + k];
+    if (net->delayed_only) {
+        int any = 0;
+        PARALLEL_AGENTS_ANY(net, N, any)
+        for (long q = 0; q < N; q++) {
+            int f = agent_own(net, q, X, st) ? 1 : agent_slide(net, q) ? 2 : 0;
+            if (!f) {
+                int c = agent_control(net, q, X, xdot, st);
+                f = c ? 2 + c : 0;
+            }
+            flag[q] = (unsigned char)f;
+            if (f) any = 1;
+        }
+        return any ? fused_failure(net, t, info) : OK;
     }
-    if ((bad = first_flag(flag, N)) >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[bad]);
-    /* received x-parts, then s (slide writes the s part of the packets, receive reads their x-parts) */
     PARALLEL(net, N)
-    for (long q = 0; q < N; q++) {
-        long i = net->order[q];
-        double *a = net->work + i * net->ws;
-        receive(net, i, 0, 4 * n, a + net->w_R);
-        flag[q] = !all_finite(a + net->w_R, 4 * n);
-        if (flag[q]) continue;
-        const Kind *K = &KINDS[net->kind[i]];
-        const double *g = net->prm + net->prm_off[i] + 2 * K->np;
-        K->slide(a + net->w_x, a + net->w_terms, a + net->w_R, g, a + net->w_packet + 4 * n, a + net->w_e);
-    }
+    for (long q = 0; q < N; q++) flag[q] = (unsigned char)agent_own(net, q, X, st);
     if ((bad = first_flag(flag, N)) >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[bad]);
-    /* received s, then the control and the derivatives, group by group: the checks of a group's inputs come
-     * before its control (flag 1: non-finite inputs, 2: singular Phi), as the numpy engine makes them */
+    PARALLEL(net, N)
+    for (long q = 0; q < N; q++) flag[q] = (unsigned char)agent_slide(net, q);
+    if ((bad = first_flag(flag, N)) >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[bad]);
     for (long grp = 0; grp < net->n_groups; grp++) {
         const long first = net->group_ptr[grp], count = net->group_ptr[grp + 1] - first;
         PARALLEL(net, count)
-        for (long q = first; q < first + count; q++) {
-            long i = net->order[q];
-            const Kind *K = &KINDS[net->kind[i]];
-            double *a = net->work + i * net->ws;
-            receive(net, i, 4 * n, n, a + net->w_Rs);
-            if (!all_finite(a + net->w_Rs, n) || !all_finite(X + net->c_off[i], K->nc)) {
-                flag[q - first] = 1;
-                continue;
-            }
-            const double *pm = net->prm + net->prm_off[i], *pt = pm + K->np, *g = pm + 2 * K->np;
-            double tol = g[8 + n];
-            double *ds = a + net->w_ds;
-            K->control(a + net->w_x, a + net->w_terms, a + net->w_R, a + net->w_Rs, X + net->c_off[i], g,
-                       a + net->w_u, xdot + net->c_off[i], ds);
-            double scale = 1.0;  /* max |Phi_ij| ** n */
-            for (long k = 0; k < n; k++) scale *= ds[1];
-            flag[q - first] = !isfinite(ds[0]) || fabs(ds[0]) <= tol * scale ? 2 : 0;
-            if (flag[q - first]) continue;
-            K->dyn(X + net->z_off[i], a + net->w_u, pt, pm, a + net->w_sh, xdot + net->z_off[i]);
-        }
+        for (long q = first; q < first + count; q++) flag[q - first] = (unsigned char)agent_control(net, q, X, xdot, st);
         long singular = -1;
         for (long q = 0; q < count; q++) {
             if (flag[q] == 1) return fail(info, NONFINITE_SIGNALS, t, net->order[first + q]);
             if (flag[q] == 2 && singular < 0) singular = q;
         }
-        if (singular >= 0) {
-            long i = net->order[first + singular];
-            const double *a = net->work + i * net->ws;
-            info[3] = a[net->w_ds];
-            for (long k = 0; k < 4 * n; k++) info[4 + k] = a[net->w_x + k];
-            return fail(info, SINGULAR_PHI, t, i);
-        }
+        if (singular >= 0) return singular_phi(net, t, first + singular, info);
     }
     return OK;
 }
@@ -386,11 +497,27 @@ static int diverged(const Net *net, const double *X) {
     return bad;
 }
 
+/* An accepted step's new state xn into X and its last stage's derivative into the first stage's, agent by agent;
+ * whether X is non-finite or a plant is outside its domain (diverged) */
+static int accept_state(const Net *net, double *restrict X, const double *restrict xn, double *restrict k_first,
+                        const double *restrict k_last) {
+    int bad = 0;
+    PARALLEL_ANY(net, net->N, bad)
+    for (long i = 0; i < net->N; i++) {
+        const Kind *K = &KINDS[net->kind[i]];
+        const long lo = net->z_off[i], hi = net->c_off[i] + K->nc;
+        for (long k = lo; k < hi; k++) X[k] = xn[k];
+        for (long k = lo; k < hi; k++) k_first[k] = k_last[k];
+        if (!all_finite(X + lo, hi - lo) || K->domain(X + lo)) bad = 1;
+    }
+    return bad;
+}
+
 /* The t = 0 packets with every link delivering the current packet; they fill the whole ring
  * (the constant pre-history P(0) of docs/theory.md §10). */
 int afsmc_flat_start(Net *net, const double *X, double *info) {
     deliver(net, 0, 0, 1);
-    int code = evaluate(net, 0.0, X, net->k1, info);
+    int code = evaluate(net, 0.0, X, net->k1, info, NULL);
     if (code != OK) return code;
     for (long step = 0; step < net->ring_len; step++)
         for (int stage = 0; stage < 4; stage++) record(net, step, stage);
@@ -412,7 +539,7 @@ static int step_stage(void *context, int stage, double tau, const double *x, dou
     Net *net = c->net;
     int code;
     deliver(net, c->step, stage, 0);
-    if ((code = evaluate(net, c->t + tau, x, dx, c->info)) != OK) return code;
+    if ((code = evaluate(net, c->t + tau, x, dx, c->info, NULL)) != OK) return code;
     record(net, c->step, stage);
     if (stage == 0) keep_step(net, c->step, c->t, x, dx, c->t_out, c->y_out, c->n_out, c->x_out, c->progress);
     return OK;
@@ -446,7 +573,7 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
         /* the packets at t_final need the stage-0 history of step n1 */
         double t = (double)n1 * h;
         deliver(net, n1, 0, 0);
-        if ((code = evaluate(net, t, X, net->k1, info)) != OK) return code;
+        if ((code = evaluate(net, t, X, net->k1, info, NULL)) != OK) return code;
         keep_step(net, n1, t, X, net->k1, t_out, y_out, n_out, x_out, progress);
     }
     return OK;
@@ -658,18 +785,22 @@ static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
 /* Where each link reads its packet from after the start, for the whole run: its f-tap, or for T = 0 the
  * sender's current packet (deliver_history refills both buffers at every evaluation). */
 static void point_links(Net *net, const Adaptive *ad) {
-    PARALLEL(net, net->L)
+    int now_packets = 0;
+    PARALLEL_ANY(net, net->L, now_packets)
     for (long l = 0; l < net->L; l++) {
         long f = ad->link_ftap[l];
+        if (f < 0) now_packets = 1;
         net->dl[l] = f < 0 ? net->work + net->link_sender[l] * net->ws + net->w_packet
                            : ad->ftap_buf + f * (13 * net->n);
     }
+    net->delayed_only = !now_packets;
 }
 
-static int evaluate_at(Net *net, Adaptive *ad, double t, const double *X, double *xdot, double *info) {
+static int evaluate_at(Net *net, Adaptive *ad, double t, const double *X, double *xdot, double *info,
+                       const Stage *st) {
     ad->evaluations++;
     int code = deliver_history(net, ad, t, info);
-    return code != OK ? code : evaluate(net, t, X, xdot, info);
+    return code != OK ? code : evaluate(net, t, X, xdot, info, st);
 }
 
 static void write_sample(const Net *net, Adaptive *ad, double t, const double *X, double *t_out, double *y_out,
@@ -688,7 +819,7 @@ int afsmc_adaptive_start(Net *net, Adaptive *ad, const double *X, double *t_out,
     const long size = 5 * net->n;
     deliver(net, 0, 0, 1);
     ad->evaluations++;
-    int code = evaluate(net, 0.0, X, ad->K, info);
+    int code = evaluate(net, 0.0, X, ad->K, info, NULL);
     if (code != OK) return code;
     PARALLEL(net, net->N)
     for (long i = 0; i < net->N; i++)
@@ -719,43 +850,30 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         if (h >= to_bp - eps) h = to_bp;
         else if (h > 0.5 * to_bp) h = 0.5 * to_bp;  /* no sliver before a breakpoint */
         const int lands = h == to_bp;  /* then the step ends on bp itself, not on t + (bp - t) */
-        /* the stages 2 .. M (stage 1 is the last accepted one's last stage: FSAL) */
+        /* the stages 2 .. M (stage 1 is the last accepted one's last stage: FSAL): each agent's stage state
+         * X + h sum_i a_ji K_i is formed in the evaluation, just before the agent's own terms, and at the last
+         * stage its ratio of the error estimate h sum_i E_i K_i to the tolerance just after its derivative */
+        Stage st = {S, 0, 0, h, X, K, NULL, ad->E, NULL, ad->atol, ad->rtol, NULL};
         int failed = OK;
         for (long j = 1; j < M && failed == OK; j++) {
-            const double *a = ad->A + j * M;
-            double *restrict xs = j == M - 1 ? xn : ad->xq;
-            PARALLEL(net, S)
-            for (long k = 0; k < S; k++) {  /* X + h sum_i a_ji K_i, the terms in the order of i */
-                double v = X[k];
-                for (long i = 0; i < j; i++) {
-                    const double c = h * a[i];
-                    if (c != 0.0) v += c * K[i * S + k];
-                }
-                xs[k] = v;
-            }
+            st.terms = j;
+            st.a = ad->A + j * M;
+            st.X = j == M - 1 ? xn : ad->xq;
+            if (j == M - 1) st.n_err = M, st.err = net->agent_err;
             double tj = lands && j == M - 1 ? bp : t + ad->C[j] * h;
-            failed = evaluate_at(net, ad, tj, xs, K + j * S, info);
+            failed = evaluate_at(net, ad, tj, st.X, K + j * S, info, &st);
         }
         double err = 0.0;
         long worst = 0;
         if (failed == OK) {
-            double *restrict ev = ad->dq;  /* the error estimate h sum_i E_i k_i, then its ratio to the tolerance */
-            PARALLEL(net, S)
-            for (long k = 0; k < S; k++) {
-                double v = 0.0;
-                for (long i = 0; i < M; i++) {
-                    const double c = h * ad->E[i];
-                    if (c != 0.0) v += c * K[i * S + k];
-                }
-                ev[k] = fabs(v) / (ad->atol + ad->rtol * fmax(fabs(X[k]), fabs(xn[k])));
-            }
-            for (long k = 0; k < S; k++) {  /* the largest ratio, first of equals; the first NaN rejects */
-                double r = ev[k];
+            const long N = net->N;
+            for (long i = 0; i < N; i++) {  /* the largest ratio in state order, first of equals; the first NaN rejects */
+                double r = net->agent_err[i];
                 if (r != r) {
-                    err = r, worst = k;
+                    err = r, worst = (long)net->agent_err[N + i];
                     break;
                 }
-                if (r > err) err = r, worst = k;
+                if (r > err) err = r, worst = (long)net->agent_err[N + i];
             }
         }
         if (failed != OK || !(err <= 1.0)) {
@@ -793,12 +911,11 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
                     ad->xq[k] = X[k] + acc;
                 }
             }
-            if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info)) != OK) return code;
+            if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info, NULL)) != OK) return code;
             write_sample(net, ad, ts, ad->xq, t_out, y_out, n_out, x_out, progress);
         }
         ring_trim(ad, t_new);  /* after the samples, which look back from times before t_new */
-        for (long k = 0; k < S; k++) X[k] = xn[k];
-        for (long k = 0; k < S; k++) K[k] = K[(M - 1) * S + k];
+        const int bad = accept_state(net, X, xn, K, K + (M - 1) * S);
         ad->t = t_new;
         ad->accepted++;
         /* PI step control (Gustafsson; Hairer & Wanner's DOPRI5): err^-(exponent - 0.75 beta) err_old^beta */
@@ -811,7 +928,7 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         if (!lands || fac * h > ad->h) ad->h = h * fac;  /* a step cut short by a breakpoint keeps the proposal */
         ad->last_rejected = 0;
         progress[0] = ad->accepted;
-        if (diverged(net, X)) return fail(info, BAD_STATE, t_new, -1);
+        if (bad) return fail(info, BAD_STATE, t_new, -1);
     }
     return OK;
 }

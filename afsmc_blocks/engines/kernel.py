@@ -336,7 +336,8 @@ class _Net(ctypes.Structure):
                 ("n_contrib", ctypes.c_long), ("c_step", P_LONG), ("c_sample", P_LONG),
                 *[(k, P_DOUBLE) for k in ("c_wy", "c_wx", "c_wf", "tmp_y", "tmp_x")],
                 *[(k, ctypes.c_long) for k in ("n_fine", "fine_summary", "f_cap")], ("fine_rows", P_LONG),
-                *[(k, P_DOUBLE) for k in ("f_out", "scratch", "f_t")]]
+                *[(k, P_DOUBLE) for k in ("f_out", "scratch", "f_t")],
+                ("delayed_only", ctypes.c_long), ("agent_err", P_DOUBLE)]
 
 
 def _contiguous_start(index: np.ndarray, what: str) -> np.ndarray:
@@ -396,7 +397,7 @@ class KernelNetwork:
         self.n = n
         kinds: dict = {}
         agent_kind = np.zeros(N, dtype=LONG)
-        z_off, c_off, out_off = (np.zeros(N, dtype=LONG) for _ in range(3))
+        z_off, c_off, out_off, c_end = (np.zeros(N, dtype=LONG) for _ in range(4))
         lengths = np.zeros(N, dtype=LONG)
         blocks = []
         for g in model.groups:
@@ -404,6 +405,7 @@ class KernelNetwork:
             settings, size = law.settings, len(g.rows)
             z_off[g.rows] = _contiguous_start(g.z.index, "plant states")
             c_off[g.rows] = _contiguous_start(g.c.index, "controller states")
+            c_end[g.rows] = c_off[g.rows] + np.asarray(g.c.index).reshape(size, -1).shape[1]
             out_off[g.rows] = _contiguous_start(g.out_cols, "outputs")
             pm, pt = _columns(law.p_model, size), _columns(g.p_true, size)
             gains = np.broadcast_to(settings.gains, (size, len(GAIN_NAMES)))
@@ -433,6 +435,12 @@ class KernelNetwork:
         self.prm = np.zeros(int(lengths.sum()))
         for rows, block in blocks:
             self.prm[self.prm_off[rows][:, None] + np.arange(block.shape[1])] = block
+        # the kernel works on each agent's states X[z_off .. c_end) and finds the first of equals in state order
+        # agent by agent: the agents' plant and controller states follow each other, agent after agent
+        if not (np.array_equal(np.r_[0, c_end[:-1]], z_off) and np.all(c_off >= z_off)
+                and (N == 0 or c_end[-1] == model.n_states)):
+            raise CompiledBackendError("the states of the agents, plant then controller, do not follow each other in "
+                                       "agent order; the compiled backend needs build_network's layout")
         self.z_off, self.c_off, self.out_off = z_off, c_off, out_off
         self.order = np.concatenate([g.rows for g in model.groups]).astype(LONG)
         self.group_ptr = np.concatenate([[0], np.cumsum([len(g.rows) for g in model.groups])]).astype(LONG)
@@ -487,6 +495,8 @@ class KernelNetwork:
         self.every_step_labels = fine_labels + (list(EVERY_STEP_SUMMARY) if plan.n_summary else [])
         self.row = np.zeros(model.n_outputs if picked else 1)
         self.scratch = np.zeros(3 * n + 4)
+        self.agent_err = np.zeros(2 * N)
+        self.net.agent_err = self.agent_err.ctypes.data_as(P_DOUBLE)
         self.net.n_out_full, self.net.summary = model.n_outputs, int(plan.n_summary > 0)
         self.net.n_rec_out = plan.n_outputs - plan.n_summary
         self.net.n_rec_state = plan.n_states
