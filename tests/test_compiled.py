@@ -13,6 +13,7 @@ from afsmc_blocks.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from afsmc_blocks.controllers import ControllerSettings
 from afsmc_blocks.engines import flat_c, kernel, resolve_backend
 from afsmc_blocks.engines.flat_model import FlatNetwork
+from afsmc_blocks.engines.record import EVERY_STEP_SUMMARY, Record, plan_record
 from afsmc_blocks.errors import CompiledBackendError, SimulationDivergedError, SingularPhiError
 from afsmc_blocks.network import AgentSpec, build_network
 from afsmc_blocks.plants import quadrotor, rip
@@ -198,6 +199,21 @@ def test_ctrl_c_keeps_the_finished_chunks(monkeypatch):
     assert part.interrupted and part.rhs_evaluations == 4 * done + 1
     assert len(part.t) == len(range(0, done, 10)) and 0 < part.t[-1] < 0.5
     np.testing.assert_array_equal(part.states, full.states[:len(part.t)])
+
+
+def test_a_summary_run_makes_no_output_labels_and_keeps_the_parameters_of_each_agent():
+    """Recording the summary only, the kernel never makes the labels of every output (millions at 10^5 agents);
+    its parameter rows, filled group by group, are each agent's own (the masses differ agent by agent)."""
+    agents = [AgentSpec(quadrotor(), {"x": 0.1 * k}, parameters={"m": 2.0 + 0.1 * k}) for k in range(6)]
+    model = FlatNetwork(build_network(graph.star(6), agents, reference=[1.0, 1.0], delay=0.1), None)
+    bound = kernel.KernelNetwork(model, 1e-3, plan=plan_record(model, Record.of("summary")))
+    assert "output_labels" not in vars(model) and bound.every_step_labels == list(EVERY_STEP_SUMMARY)
+    rows = bound.prm.reshape(6, -1)
+    masses = [g.p_true[g.law.plant.parameter_names.index("m")] for g in model.groups]
+    for g, m in zip(model.groups, masses):
+        np.testing.assert_array_equal(rows[g.rows, g.law.plant.parameter_names.index("m") + len(
+            g.law.plant.parameter_names)], m)
+    assert sorted(np.concatenate(masses)) == [2.0 + 0.1 * k for k in range(6)]
 
 
 def test_the_flat_engine_never_builds_the_diagram():

@@ -410,8 +410,11 @@ class KernelNetwork:
             pm, pt = _columns(law.p_model, size), _columns(g.p_true, size)
             gains = np.broadcast_to(settings.gains, (size, len(GAIN_NAMES)))
             reference = np.broadcast_to(law.reference, (size, n))
-            block = np.hstack([pm, pt, gains, reference, law.pinning[:, None], law.in_degree[:, None],
-                               np.full((size, 1), settings.phi_singular_tol)])
+            parts = [pm, pt, gains, reference, law.pinning[:, None], law.in_degree[:, None],
+                     np.full((size, 1), settings.phi_singular_tol)]
+            block, at = np.empty((size, sum(part.shape[1] for part in parts))), 0  # row-major (np.hstack of these
+            for part in parts:                                                     # broadcasts is not, and slow)
+                block[:, at:at + part.shape[1]], at = part, at + part.shape[1]
             blocks.append((g.rows, block))
             lengths[g.rows] = block.shape[1]
             for leader in (True, False):
@@ -432,9 +435,15 @@ class KernelNetwork:
 
         self.prm_off = np.zeros(N, dtype=LONG)
         self.prm_off[1:] = np.cumsum(lengths)[:-1]
-        self.prm = np.zeros(int(lengths.sum()))
-        for rows, block in blocks:
-            self.prm[self.prm_off[rows][:, None] + np.arange(block.shape[1])] = block
+        if N and np.all(lengths == lengths[0]):  # one row of parameters per agent, in row order: row by row
+            table = np.zeros((N, int(lengths[0])))
+            for rows, block in blocks:
+                table[rows[:, None], np.arange(table.shape[1])] = block  # (numpy: 30x faster than table[rows])
+            self.prm = table.ravel()
+        else:
+            self.prm = np.zeros(int(lengths.sum()))
+            for rows, block in blocks:
+                self.prm[self.prm_off[rows][:, None] + np.arange(block.shape[1])] = block
         # the kernel works on each agent's states X[z_off .. c_end) and finds the first of equals in state order
         # agent by agent: the agents' plant and controller states follow each other, agent after agent
         if not (np.array_equal(np.r_[0, c_end[:-1]], z_off) and np.all(c_off >= z_off)
@@ -487,7 +496,10 @@ class KernelNetwork:
         self.rec_state = np.ascontiguousarray(plan.state_columns if plan.state_columns is not None else np.zeros(1),
                                               dtype=LONG)
         agents = metric_agents(plan.record, N)
-        fine, fine_labels = every_step_columns(model.output_labels, agents)
+        # no agent's metric signals (the summary only): the labels of every output (millions at 10^5 agents) are
+        # not made
+        fine, fine_labels = (every_step_columns(model.output_labels, agents) if agents
+                             else (np.zeros(0, dtype=int), []))
         if len(fine) != 2 * n * len(agents):
             raise CompiledBackendError("every agent of the compiled backend has outputs x1 and x2 (build_network's "
                                        "layout)")
