@@ -188,9 +188,10 @@ static long first_flag(const unsigned char *flag, long count) {
  * its own terms its stage state X = x0 + sum_{i < terms} (h a_i) K_i (the terms in the order of i, those of
  * h a_i = 0 left out), and, when err is set, after its derivative the ratio of the error estimate
  * sum_{i < n_err} (h e_i) K_i to the tolerance atol + rtol max(|x0|, |X|): the largest over its states (the first
- * of equals; the first NaN ends the search) into err[row] and where, as a double, into err[N + row]. */
+ * of equals; the first NaN ends the search) into err[row] and where, as a double, into err[N + row]. Unless `kept`,
+ * the stage state is needed by the evaluation only: a one-pass evaluation keeps it with the agent (out of X). */
 typedef struct {
-    long S, terms, n_err;
+    long S, terms, n_err, kept;
     double h;
     const double *x0, *K, *a, *e;
     double *X;
@@ -198,16 +199,16 @@ typedef struct {
     double *err;
 } Stage;
 
-static inline void stage_state(const Stage *st, long lo, long hi) {
+/* the stage state of the states lo .. hi into out[0 .. hi - lo) */
+static inline void stage_state(const Stage *st, long lo, long hi, double *restrict out) {
     const double *restrict x0 = st->x0, *restrict K = st->K;
-    double *restrict X = st->X;
     for (long k = lo; k < hi; k++) {
         double v = x0[k];
         for (long i = 0; i < st->terms; i++) {
             const double c = st->h * st->a[i];
             if (c != 0.0) v += c * K[i * st->S + k];
         }
-        X[k] = v;
+        out[k - lo] = v;
     }
 }
 
@@ -231,17 +232,16 @@ static inline void stage_error(const Stage *st, long row, long N, long lo, long 
     st->err[N + row] = at;
 }
 
-/* The evaluation of one agent (evaluation position q) in three parts, each 0 when its checks pass: its own terms
- * (x, w, f1, Jf, Phi; the x-parts of its packet), with its stage state formed first; its received x-parts and s
+/* The evaluation of one agent (evaluation position q, plant state z, controller states c) in three parts, each 0
+ * when its checks pass: its own terms (x, w, f1, Jf, Phi; the x-parts of its packet); its received x-parts and s
  * (slide writes the s part of its packet); its received s, control and derivative (1: non-finite inputs,
  * 2: singular Phi), then its error ratio. */
-static int agent_own(Net *net, long q, const double *X, const Stage *st) {
+static int agent_own(Net *net, long q, const double *z) {
     const long n = net->n, i = net->order[q];
     const Kind *K = &KINDS[net->kind[i]];
-    if (st) stage_state(st, net->z_off[i], net->c_off[i] + K->nc);
     double *a = net->work + i * net->ws;
     const double *pm = net->prm + net->prm_off[i];
-    K->own(X + net->z_off[i], pm, a + net->w_x, a + net->w_w, a + net->w_terms, a + net->w_sh);
+    K->own(z, pm, a + net->w_x, a + net->w_w, a + net->w_terms, a + net->w_sh);
     int bad = !all_finite(a + net->w_x, 4 * n) || !all_finite(a + net->w_w, K->m);
     double *packet = a + net->w_packet;
     for (long k = 0; k < 2 * n; k++) packet[k] = a[net->w_x + k];
@@ -260,21 +260,21 @@ static int agent_slide(Net *net, long q) {
     return 0;
 }
 
-static int agent_control(Net *net, long q, const double *X, double *xdot, const Stage *st) {
+static int agent_control(Net *net, long q, const double *z, const double *c, double *xdot, const Stage *st) {
     const long n = net->n, i = net->order[q];
     const Kind *K = &KINDS[net->kind[i]];
     double *a = net->work + i * net->ws;
     receive(net, i, 4 * n, n, a + net->w_Rs);
-    if (!all_finite(a + net->w_Rs, n) || !all_finite(X + net->c_off[i], K->nc)) return 1;
+    if (!all_finite(a + net->w_Rs, n) || !all_finite(c, K->nc)) return 1;
     const double *pm = net->prm + net->prm_off[i], *pt = pm + K->np, *g = pm + 2 * K->np;
     double tol = g[8 + n];
     double *ds = a + net->w_ds;
-    K->control(a + net->w_x, a + net->w_terms, a + net->w_R, a + net->w_Rs, X + net->c_off[i], g,
-               a + net->w_u, xdot + net->c_off[i], ds);
+    K->control(a + net->w_x, a + net->w_terms, a + net->w_R, a + net->w_Rs, c, g, a + net->w_u,
+               xdot + net->c_off[i], ds);
     double scale = 1.0;  /* max |Phi_ij| ** n */
     for (long k = 0; k < n; k++) scale *= ds[1];
     if (!isfinite(ds[0]) || fabs(ds[0]) <= tol * scale) return 2;
-    K->dyn(X + net->z_off[i], a + net->w_u, pt, pm, a + net->w_sh, xdot + net->z_off[i]);
+    K->dyn(z, a + net->w_u, pt, pm, a + net->w_sh, xdot + net->z_off[i]);
     if (st && st->err) stage_error(st, i, net->N, net->z_off[i], net->c_off[i] + K->nc);
     return 0;
 }
@@ -319,9 +319,16 @@ static int evaluate(Net *net, double t, const double *X, double *xdot, double *i
         int any = 0;
         PARALLEL_AGENTS_ANY(net, N, any)
         for (long q = 0; q < N; q++) {
-            int f = agent_own(net, q, X, st) ? 1 : agent_slide(net, q) ? 2 : 0;
+            const long i = net->order[q], lo = net->z_off[i], hi = net->c_off[i] + KINDS[net->kind[i]].nc;
+            double own_state[hi > lo ? hi - lo : 1];  /* the stage state when it is not kept */
+            const double *z = X + lo;
+            if (st) {
+                if (!st->kept) z = own_state;
+                stage_state(st, lo, hi, st->kept ? st->X + lo : own_state);
+            }
+            int f = agent_own(net, q, z) ? 1 : agent_slide(net, q) ? 2 : 0;
             if (!f) {
-                int c = agent_control(net, q, X, xdot, st);
+                int c = agent_control(net, q, z, z + (net->c_off[i] - lo), xdot, st);
                 f = c ? 2 + c : 0;
             }
             flag[q] = (unsigned char)f;
@@ -330,7 +337,11 @@ static int evaluate(Net *net, double t, const double *X, double *xdot, double *i
         return any ? fused_failure(net, t, info) : OK;
     }
     PARALLEL(net, N)
-    for (long q = 0; q < N; q++) flag[q] = (unsigned char)agent_own(net, q, X, st);
+    for (long q = 0; q < N; q++) {
+        const long i = net->order[q], lo = net->z_off[i];
+        if (st) stage_state(st, lo, net->c_off[i] + KINDS[net->kind[i]].nc, st->X + lo);
+        flag[q] = (unsigned char)agent_own(net, q, X + lo);
+    }
     if ((bad = first_flag(flag, N)) >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[bad]);
     PARALLEL(net, N)
     for (long q = 0; q < N; q++) flag[q] = (unsigned char)agent_slide(net, q);
@@ -338,7 +349,10 @@ static int evaluate(Net *net, double t, const double *X, double *xdot, double *i
     for (long grp = 0; grp < net->n_groups; grp++) {
         const long first = net->group_ptr[grp], count = net->group_ptr[grp + 1] - first;
         PARALLEL(net, count)
-        for (long q = first; q < first + count; q++) flag[q - first] = (unsigned char)agent_control(net, q, X, xdot, st);
+        for (long q = first; q < first + count; q++) {
+            const long i = net->order[q];
+            flag[q - first] = (unsigned char)agent_control(net, q, X + net->z_off[i], X + net->c_off[i], xdot, st);
+        }
         long singular = -1;
         for (long q = 0; q < count; q++) {
             if (flag[q] == 1) return fail(info, NONFINITE_SIGNALS, t, net->order[first + q]);
@@ -853,13 +867,13 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         /* the stages 2 .. M (stage 1 is the last accepted one's last stage: FSAL): each agent's stage state
          * X + h sum_i a_ji K_i is formed in the evaluation, just before the agent's own terms, and at the last
          * stage its ratio of the error estimate h sum_i E_i K_i to the tolerance just after its derivative */
-        Stage st = {S, 0, 0, h, X, K, NULL, ad->E, NULL, ad->atol, ad->rtol, NULL};
+        Stage st = {S, 0, 0, 0, h, X, K, NULL, ad->E, NULL, ad->atol, ad->rtol, NULL};
         int failed = OK;
         for (long j = 1; j < M && failed == OK; j++) {
             st.terms = j;
             st.a = ad->A + j * M;
             st.X = j == M - 1 ? xn : ad->xq;
-            if (j == M - 1) st.n_err = M, st.err = net->agent_err;
+            if (j == M - 1) st.n_err = M, st.err = net->agent_err, st.kept = 1;  /* xn: the step's new state */
             double tj = lands && j == M - 1 ? bp : t + ad->C[j] * h;
             failed = evaluate_at(net, ad, tj, st.X, K + j * S, info, &st);
         }
