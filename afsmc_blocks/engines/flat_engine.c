@@ -128,6 +128,7 @@ typedef struct {
     double *f_t;  /* the time of each metric row (the adaptive methods' accepted steps; NULL: the fixed steps) */
     long delayed_only;  /* no link delivers a packet of the current evaluation (set with net->dl) */
     double *agent_err;  /* (2N) an adaptive step's error ratio per agent row and where (Stage) */
+    double *gathered;   /* (N, 5n) with the summary: each agent's x1, x2, x_d, u and s, gathered for the sums */
 } Net;
 
 enum { OK = 0, NONFINITE_SIGNALS = 1, SINGULAR_PHI = 2, BAD_STATE = 3 };
@@ -400,18 +401,31 @@ static void summarise(const Net *net, double *out) {
     const long n = net->n, N = net->N;
     double *mean = out, *low = out + n, *high = out + 2 * n;
     double e2 = 0.0, track = 0.0, umax = 0.0, smax = 0.0;
-    const double *first = net->work + net->w_x;
+    /* the values the sums read, gathered on the threads into one row per agent: the sums (in row order, by one
+     * thread) then read one contiguous array instead of three places of every work row and the parameters */
+    PARALLEL(net, N)
+    for (long i = 0; i < N; i++) {
+        const double *a = net->work + i * net->ws;
+        const double *g = net->prm + net->prm_off[i] + 2 * KINDS[net->kind[i]].np;  /* gains, then x_d */
+        double *b = net->gathered + i * 5 * n;
+        for (long k = 0; k < 2 * n; k++) b[k] = a[net->w_x + k];
+        for (long k = 0; k < n; k++) {
+            b[2 * n + k] = g[6 + k];
+            b[3 * n + k] = a[net->w_u + k];
+            b[4 * n + k] = a[net->w_packet + 4 * n + k];
+        }
+    }
+    const double *first = net->gathered;
     for (long k = 0; k < n; k++) {
         mean[k] = 0.0;
         low[k] = INFINITY;
         high[k] = -INFINITY;
     }
     for (long i = 0; i < N; i++) {
-        const double *a = net->work + i * net->ws;
-        const double *g = net->prm + net->prm_off[i] + 2 * KINDS[net->kind[i]].np;  /* gains, then x_d */
+        const double *b = net->gathered + i * 5 * n;
         for (long k = 0; k < n; k++) {
-            double v = a[net->w_x + k], d = v - first[k], r = fabs(v - g[6 + k]);
-            double u = fabs(a[net->w_u + k]), s = fabs(a[net->w_packet + 4 * n + k]);
+            double v = b[k], d = v - first[k], r = fabs(v - b[2 * n + k]);
+            double u = fabs(b[3 * n + k]), s = fabs(b[4 * n + k]);
             mean[k] += v;
             if (v < low[k]) low[k] = v;
             if (v > high[k]) high[k] = v;
@@ -461,10 +475,10 @@ static void store_fine(Net *net, double t, long *progress) {
         summarise(net, net->scratch);
         out[net->n_fine] = net->scratch[3 * n];
         out[net->n_fine + 1] = net->scratch[3 * n + 1];
-        double rate = 0.0;  /* d(E^2)/dt = 2 sum_{i > 1} (x1_i - x1_1) . (x2_i - x2_1) */
-        const double *first = net->work + net->w_x;
+        double rate = 0.0;  /* d(E^2)/dt = 2 sum_{i > 1} (x1_i - x1_1) . (x2_i - x2_1), from what summarise gathered */
+        const double *first = net->gathered;
         for (long i = 1; i < net->N; i++) {
-            const double *a = net->work + i * net->ws + net->w_x;
+            const double *a = net->gathered + i * 5 * n;
             for (long k = 0; k < n; k++) rate += 2.0 * (a[k] - first[k]) * (a[n + k] - first[n + k]);
         }
         out[net->n_fine + 2] = rate;

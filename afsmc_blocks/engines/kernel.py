@@ -337,7 +337,7 @@ class _Net(ctypes.Structure):
                 *[(k, P_DOUBLE) for k in ("c_wy", "c_wx", "c_wf", "tmp_y", "tmp_x")],
                 *[(k, ctypes.c_long) for k in ("n_fine", "fine_summary", "f_cap")], ("fine_rows", P_LONG),
                 *[(k, P_DOUBLE) for k in ("f_out", "scratch", "f_t")],
-                ("delayed_only", ctypes.c_long), ("agent_err", P_DOUBLE)]
+                ("delayed_only", ctypes.c_long), ("agent_err", P_DOUBLE), ("gathered", P_DOUBLE)]
 
 
 def _contiguous_start(index: np.ndarray, what: str) -> np.ndarray:
@@ -509,6 +509,8 @@ class KernelNetwork:
         self.scratch = np.zeros(3 * n + 4)
         self.agent_err = np.zeros(2 * N)
         self.net.agent_err = self.agent_err.ctypes.data_as(P_DOUBLE)
+        self.gathered = np.zeros(5 * n * N if plan.n_summary else 1)  # what the summary's sums read
+        self.net.gathered = self.gathered.ctypes.data_as(P_DOUBLE)
         self.net.n_out_full, self.net.summary = model.n_outputs, int(plan.n_summary > 0)
         self.net.n_rec_out = plan.n_outputs - plan.n_summary
         self.net.n_rec_state = plan.n_states

@@ -96,7 +96,7 @@ def run_bytes(model, plan, samples: int, *, ring_steps=None, method: str | None 
     estimate["metric signals at every step"] = rows * (columns + 1) * _DOUBLE
     work = 22 * n + 3 * n * n + m + 18  # the per-agent work row of flat_engine.c (its functions of the state: <= 16)
     parameters = 2 * max(len(g.plant.parameter_names) for g in model.groups) + 9 + n
-    estimate["kernel arrays"] = (N * (work + parameters + 10) + L * 8 + (model.n_outputs if plan.output_columns
+    estimate["kernel arrays"] = (N * (work + parameters + 10 + 5 * n) + L * 8 + (model.n_outputs if plan.output_columns
                                                                           is not None else 0)) * _DOUBLE
     if method is None:
         steps = np.asarray(ring_steps if ring_steps is not None else np.zeros(L), dtype=np.int64)
