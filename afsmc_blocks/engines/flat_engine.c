@@ -190,9 +190,13 @@ static long first_flag(const unsigned char *flag, long count) {
  * h a_i = 0 left out), and, when err is set, after its derivative the ratio of the error estimate
  * sum_{i < n_err} (h e_i) K_i to the tolerance atol + rtol max(|x0|, |X|): the largest over its states (the first
  * of equals; the first NaN ends the search) into err[row] and where, as a double, into err[N + row]. Unless `kept`,
- * the stage state is needed by the evaluation only: a one-pass evaluation keeps it with the agent (out of X). */
+ * the stage state is needed by the evaluation only: a one-pass evaluation keeps it with the agent (out of X). With
+ * deg > 0 the state is a sample's: the dense output of the step at theta (the terms: its stages). */
 typedef struct {
     long S, terms, n_err, kept;
+    long deg;  /* > 0: the state is the step's dense output x0 + sum_j theta^j (span sum_i P_ij K_i) instead */
+    const double *P;
+    double span, theta;
     double h;
     const double *x0, *K, *a, *e;
     double *X;
@@ -203,6 +207,18 @@ typedef struct {
 /* the stage state of the states lo .. hi into out[0 .. hi - lo) */
 static inline void stage_state(const Stage *st, long lo, long hi, double *restrict out) {
     const double *restrict x0 = st->x0, *restrict K = st->K;
+    if (st->deg > 0) {
+        for (long k = lo; k < hi; k++) {
+            double acc = 0.0;
+            for (long j = st->deg - 1; j >= 0; j--) {
+                double d = 0.0;
+                for (long i = 0; i < st->terms; i++) d += st->P[i * st->deg + j] * K[i * st->S + k];
+                acc = (acc + st->span * d) * st->theta;
+            }
+            out[k - lo] = x0[k] + acc;
+        }
+        return;
+    }
     for (long k = lo; k < hi; k++) {
         double v = x0[k];
         for (long i = 0; i < st->terms; i++) {
@@ -881,7 +897,7 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         /* the stages 2 .. M (stage 1 is the last accepted one's last stage: FSAL): each agent's stage state
          * X + h sum_i a_ji K_i is formed in the evaluation, just before the agent's own terms, and at the last
          * stage its ratio of the error estimate h sum_i E_i K_i to the tolerance just after its derivative */
-        Stage st = {S, 0, 0, 0, h, X, K, NULL, ad->E, NULL, ad->atol, ad->rtol, NULL};
+        Stage st = {S, 0, 0, 0, 0, NULL, 0.0, 0.0, h, X, K, NULL, ad->E, NULL, ad->atol, ad->rtol, NULL};
         int failed = OK;
         for (long j = 1; j < M && failed == OK; j++) {
             st.terms = j;
@@ -921,25 +937,15 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         if (lands) ad->bp_next++;
         if ((code = ring_push(ad, t, t_new - t, X, K, net)) != OK) return code;
         store_fine(net, t_new, progress);  /* the last stage's evaluation is at (t_new, xn): the pairs are FSAL */
-        /* the samples in (t, t_new]: the dense output of the step, evaluated there */
+        /* the samples in (t, t_new]: the dense output of the step (xn at its end), formed agent by agent in the
+         * evaluation there (kept: the sample stores the state) */
         while (ad->sample_next < ad->n_samples && ad->t_samples[ad->sample_next] <= t_new + eps) {
             double ts = ad->t_samples[ad->sample_next];
-            if (ts >= t_new - eps) {
-                for (long k = 0; k < S; k++) ad->xq[k] = xn[k];
-            } else {
-                const double theta = (ts - t) / (t_new - t);
-                PARALLEL(net, S)
-                for (long k = 0; k < S; k++) {
-                    double acc = 0.0;
-                    for (long j = ad->deg - 1; j >= 0; j--) {
-                        double d = 0.0;
-                        for (long i = 0; i < M; i++) d += ad->P[i * ad->deg + j] * K[i * S + k];
-                        acc = (acc + (t_new - t) * d) * theta;
-                    }
-                    ad->xq[k] = X[k] + acc;
-                }
-            }
-            if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info, NULL)) != OK) return code;
+            Stage at = {S, 0, 0, 1, 0, ad->P, t_new - t, (ts - t) / (t_new - t), h, X, K, NULL, NULL, ad->xq,
+                        ad->atol, ad->rtol, NULL};
+            if (ts >= t_new - eps) at.x0 = xn;  /* no terms: xn itself */
+            else at.terms = M, at.deg = ad->deg;
+            if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info, &at)) != OK) return code;
             write_sample(net, ad, ts, ad->xq, t_out, y_out, n_out, x_out, progress);
         }
         ring_trim(ad, t_new);  /* after the samples, which look back from times before t_new */
