@@ -10,8 +10,8 @@ import sympy as sp
 
 from afsmc_blocks.fuzzy import MF_LABELS, FuzzyBasis, gaussian_basis
 
-SPEC_CENTRES = [-1.0, -0.6, -0.2, 0.2, 0.6, 1.0]
-SPEC_SIGMA = 0.2
+THEORY_CENTRES = [-1.0, -0.6, -0.2, 0.2, 0.6, 1.0]
+THEORY_SIGMA = 0.2
 
 
 def _direct_w(s: float, centres, sigma: float) -> np.ndarray:
@@ -24,8 +24,8 @@ def _direct_w(s: float, centres, sigma: float) -> np.ndarray:
 def test_default_partition_matches_spec():
     W = gaussian_basis()
     assert isinstance(W, FuzzyBasis)
-    np.testing.assert_allclose(W.centres, SPEC_CENTRES, rtol=0, atol=1e-15)
-    assert W.sigma == pytest.approx(SPEC_SIGMA, abs=1e-15)
+    np.testing.assert_allclose(W.centres, THEORY_CENTRES, rtol=0, atol=1e-15)
+    assert W.sigma == pytest.approx(THEORY_SIGMA, abs=1e-15)
     assert W.size == 6
     assert len(MF_LABELS) == 6
     assert MF_LABELS[0] == "NB" and MF_LABELS[-1] == "PB"
@@ -33,7 +33,7 @@ def test_default_partition_matches_spec():
 
 def test_scaled_partition():
     W = gaussian_basis(scale=2.5)
-    np.testing.assert_allclose(W.centres, 2.5 * np.array(SPEC_CENTRES), rtol=1e-15)
+    np.testing.assert_allclose(W.centres, 2.5 * np.array(THEORY_CENTRES), rtol=1e-15)
     assert W.sigma == pytest.approx(0.5, rel=1e-15)
 
 
@@ -51,13 +51,13 @@ def test_w_equals_direct_formula_and_sums_to_one(s):
     assert w.shape == (6,)
     assert w.sum() == pytest.approx(1.0, abs=1e-12)
     assert np.all(w >= 0)
-    np.testing.assert_allclose(w, _direct_w(s, SPEC_CENTRES, SPEC_SIGMA), rtol=1e-10, atol=1e-300)
+    np.testing.assert_allclose(w, _direct_w(s, THEORY_CENTRES, THEORY_SIGMA), rtol=1e-10, atol=1e-300)
 
 
 @pytest.mark.parametrize("s", [-2.3, -0.45, 0.0, 0.31, 1.7])
 def test_w_direct_formula_with_custom_scale(s):
     W = gaussian_basis(scale=1.7)
-    expected = _direct_w(s, 1.7 * np.array(SPEC_CENTRES), 0.2 * 1.7)
+    expected = _direct_w(s, 1.7 * np.array(THEORY_CENTRES), 0.2 * 1.7)
     np.testing.assert_allclose(W(s), expected, rtol=1e-10, atol=1e-300)
 
 
@@ -75,7 +75,7 @@ def test_w_saturates_one_hot_for_huge_s(s):
     The naive formula is 0/0 here: check that.
     """
     with np.errstate(all="ignore"):
-        naive = _direct_w(s, SPEC_CENTRES, SPEC_SIGMA)
+        naive = _direct_w(s, THEORY_CENTRES, THEORY_SIGMA)
     assert np.all(np.isnan(naive))
 
     w = gaussian_basis()(s)
@@ -132,7 +132,7 @@ def test_shape_of_array_input():
     assert w.shape == (3, 2, 6)
     for i in range(3):
         for j in range(2):
-            np.testing.assert_allclose(w[i, j], _direct_w(s[i, j], SPEC_CENTRES, SPEC_SIGMA),
+            np.testing.assert_allclose(w[i, j], _direct_w(s[i, j], THEORY_CENTRES, THEORY_SIGMA),
                                        rtol=1e-10, atol=1e-300)
     np.testing.assert_allclose(w.sum(axis=-1), np.ones((3, 2)), atol=1e-12)
 
