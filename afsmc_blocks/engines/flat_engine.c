@@ -528,16 +528,20 @@ static void keep_step(Net *net, long step, double t, const double *x, const doub
     store_fine(net, t, progress);
 }
 
+/* agent row i's states (plant then controller, X[z_off .. c_off + nc)) hold a non-finite value, or its plant is
+ * outside its domain */
+static inline int agent_diverged(const Net *net, const double *X, long i) {
+    const Kind *K = &KINDS[net->kind[i]];
+    const long lo = net->z_off[i], hi = net->c_off[i] + K->nc;
+    return !all_finite(X + lo, hi - lo) || K->domain(X + lo);
+}
+
 /* a non-finite state or a plant outside its domain (the caller finds which, as numpy does) */
 static int diverged(const Net *net, const double *X) {
     int bad = 0;
-    PARALLEL_ANY(net, net->n_state, bad)
-    for (long k = 0; k < net->n_state; k++)
-        if (!isfinite(X[k])) bad = 1;
-    if (bad) return 1;
     PARALLEL_ANY(net, net->N, bad)
     for (long i = 0; i < net->N; i++)
-        if (KINDS[net->kind[i]].domain(X + net->z_off[i])) bad = 1;
+        if (agent_diverged(net, X, i)) bad = 1;
     return bad;
 }
 
@@ -548,11 +552,10 @@ static int accept_state(const Net *net, double *restrict X, const double *restri
     int bad = 0;
     PARALLEL_ANY(net, net->N, bad)
     for (long i = 0; i < net->N; i++) {
-        const Kind *K = &KINDS[net->kind[i]];
-        const long lo = net->z_off[i], hi = net->c_off[i] + K->nc;
+        const long lo = net->z_off[i], hi = net->c_off[i] + KINDS[net->kind[i]].nc;
         for (long k = lo; k < hi; k++) X[k] = xn[k];
         for (long k = lo; k < hi; k++) k_first[k] = k_last[k];
-        if (!all_finite(X + lo, hi - lo) || K->domain(X + lo)) bad = 1;
+        if (agent_diverged(net, X, i)) bad = 1;
     }
     return bad;
 }
@@ -931,7 +934,7 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         /* the stages 2 .. M (stage 1 is the last accepted one's last stage: FSAL): each agent's stage state
          * X + h sum_i a_ji K_i is formed in the evaluation, just before the agent's own terms, and at the last
          * stage its ratio of the error estimate h sum_i E_i K_i to the tolerance just after its derivative */
-        Stage st = {S, 0, 0, 0, 0, NULL, 0.0, 0.0, h, X, K, NULL, ad->E, NULL, ad->atol, ad->rtol, NULL};
+        Stage st = {.S = S, .h = h, .x0 = X, .K = K, .e = ad->E, .atol = ad->atol, .rtol = ad->rtol};
         int failed = OK;
         for (long j = 1; j < M && failed == OK; j++) {
             st.terms = j;
@@ -975,8 +978,8 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
          * evaluation there (kept: the sample stores the state) */
         while (ad->sample_next < ad->n_samples && ad->t_samples[ad->sample_next] <= t_new + eps) {
             double ts = ad->t_samples[ad->sample_next];
-            Stage at = {S, 0, 0, 1, 0, ad->P, t_new - t, (ts - t) / (t_new - t), h, X, K, NULL, NULL, ad->xq,
-                        ad->atol, ad->rtol, NULL};
+            Stage at = {.S = S, .kept = 1, .P = ad->P, .span = t_new - t, .theta = (ts - t) / (t_new - t), .h = h,
+                        .x0 = X, .K = K, .X = ad->xq, .atol = ad->atol, .rtol = ad->rtol};
             if (ts >= t_new - eps) at.x0 = xn;  /* no terms: xn itself */
             else at.terms = M, at.deg = ad->deg;
             if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info, &at)) != OK) return code;
