@@ -143,6 +143,10 @@ def run_stiff(model, t_final: float, options: RunOptions) -> SimulationResult:
     def fun(t, xs):
         return evaluate(t, xs)[0]
 
+    def step_mean() -> float:
+        """The mean step over the samples so far."""
+        return (times[-1] if times else t_final) / max(count["steps"], 1)
+
     def indicators(t, xs):
         return events.indicators(t, xs, evaluate(t, xs)[2]) if events else np.zeros(0)
 
@@ -207,13 +211,12 @@ def run_stiff(model, t_final: float, options: RunOptions) -> SimulationResult:
                     emit(grid[k], x)
                     k += 1
     except SimulationDivergedError as exc:  # raised again with the samples up to the blow-up
-        mean_step = (times[-1] if times else t_final) / max(count["steps"], 1)
         Samples(times, outs, states, interrupted=False, evaluations=count["rhs"], diverged=exc).result(
-            system.output_labels, system.state_labels, mean_step, method=options.method, steps=count["steps"],
+            system.output_labels, system.state_labels, step_mean(), method=options.method, steps=count["steps"],
             rhs_evaluations=count["rhs"], engine="blocks")
     finally:
         events.engage(False)
-    mean_step = (times[-1] if times else t_final) / max(count["steps"], 1)
+    mean_step = step_mean()
     extra = {"terminated": True, "termination": stop.message} if stop is not None else {}
     if every_t:
         extra["every_step"] = SimulationResult(t=np.asarray(every_t), outputs=np.asarray(every),
