@@ -21,6 +21,7 @@ from . import defaults
 from .delay import DELAY_MODELS, DelayLink
 from .errors import DelayError
 from .graph import CommunicationGraph
+from .pages import ordinary_pages
 from .plants.base import Plant
 from .roles import role_of
 from .settings import ControllerSettings
@@ -308,6 +309,7 @@ def _resolve_links(graph: CommunicationGraph, delay, model: str, order: int) -> 
     return {(j, i): DelayLink(T, model, pade, sender=j, receiver=i) for (j, i), T in values.items()}
 
 
+@ordinary_pages()
 def build_network(graph: CommunicationGraph, agents: Sequence[AgentSpec], *,
                   reference: Sequence[float], delay: float | Mapping[tuple[int, int], float] = defaults.DELAY,
                   delay_model: str = "exact", pade_order: int = defaults.PADE_ORDER,

@@ -5,6 +5,7 @@ Run from the repository root (the numbers of docs/performance.md, section "Where
     .venv/bin/python benchmarks/bench_fast.py startup [--baseline OTHER/.venv/bin/afsmc]   # ~3 min
     .venv/bin/python benchmarks/bench_fast.py scale                                      # ~1 h on 2 shared cores
     .venv/bin/python benchmarks/bench_fast.py scale --sizes 100000 --graphs star --methods dopri5   # some rows
+    .venv/bin/python benchmarks/bench_fast.py scale --sizes 10000 100000 --horizons 1   # the 1 vs 2 thread pairs
     .venv/bin/python benchmarks/bench_fast.py table                                      # the tables, from the file
 
 ``startup`` times, each in a fresh process and side by side in one run: ``afsmc --help``, ``afsmc run
@@ -250,6 +251,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--sizes", type=int, nargs="*", help="scale: only these N")
     parser.add_argument("--graphs", nargs="*", help="scale: only these graphs (star, random_tree)")
     parser.add_argument("--methods", nargs="*", help="scale: only these methods (rk4, dopri5)")
+    parser.add_argument("--horizons", type=float, nargs="*", help="scale: only these horizons (1, 20)")
     parser.add_argument("--out", default=str(RESULTS))
     args = parser.parse_args(argv)
     if args.part == "case":
@@ -262,7 +264,7 @@ def main(argv: list[str] | None = None) -> None:
         report["startup"] = startup(args.baseline)
     elif args.part == "scale":
         cases = [c for c in CASES if (not args.sizes or c[0] in args.sizes) and (not args.graphs or c[1] in args.graphs)
-                 and (not args.methods or c[2] in args.methods)]
+                 and (not args.methods or c[2] in args.methods) and (not args.horizons or c[3] in args.horizons)]
         key = ("N", "graph", "method", "horizon_s", "threads")
         kept = [r for r in report.get("scale", []) if tuple(r[k] for k in key) not in set(cases)]
 

@@ -6,7 +6,7 @@ import pytest
 from afsmc_blocks import AgentSpec, build_network, graph, simulate
 from afsmc_blocks.engines.kernel import compiler, default_threads
 from afsmc_blocks.engines.record import Record
-from afsmc_blocks.errors import SimulationDivergedError
+from afsmc_blocks.errors import SimulationDivergedError, SingularPhiError
 from afsmc_blocks.plants import quadrotor
 from afsmc_blocks.scenario import ScenarioError, load_scenario
 
@@ -16,7 +16,7 @@ pytestmark = pytest.mark.skipif(compiler() is None, reason="needs a C compiler")
 N = 2600
 
 
-def _network(kind: str, seed: int = 5, bad: int | None = None):
+def _network(kind: str, seed: int = 5, bad: int | None = None, shortest: float = 0.0):
     rng = np.random.default_rng(seed)
     agents = [AgentSpec(quadrotor(), {"x": rng.uniform(-0.5, 0.5), "y": rng.uniform(-0.5, 0.5),
                                       "phi": rng.uniform(-0.02, 0.02), "theta": rng.uniform(-0.02, 0.02)},
@@ -24,7 +24,7 @@ def _network(kind: str, seed: int = 5, bad: int | None = None):
     if bad is not None:  # an agent that starts rolling fast and tips over within the run
         agents[bad - 1] = AgentSpec(quadrotor(), {"phi": 1.4, "phidot": 20.0})
     g = graph.star(N) if kind == "star" else graph.random_spanning_tree(N, seed=seed)
-    delays = {(j, i): (0.0, 0.02, 0.05)[(i + j) % 3] for j, i, _ in g.edges}
+    delays = {(j, i): (shortest, 0.02, 0.05)[(i + j) % 3] for j, i, _ in g.edges}
     return build_network(g, agents, reference=[1.0, 1.0], delay=delays if kind == "tree" else 0.05)
 
 
@@ -70,3 +70,70 @@ def test_threads_are_validated_and_have_a_default(monkeypatch):
     assert load_scenario("quadrotor_paper", ["simulation.threads=2"]).threads == 2
     with pytest.raises(ScenarioError, match="simulation.threads: must be a whole number >= 1"):
         load_scenario("quadrotor_paper", ["simulation.threads=0"])
+
+
+@pytest.fixture(scope="module", params=["star", "tree"])
+def delayed_network(request):
+    """Every link delayed (the tree's delays 0.01, 0.02 and 0.05 s): the adaptive steps are made agent by agent."""
+    return _network(request.param, shortest=0.01)
+
+
+@pytest.mark.parametrize("method", ["bs23", "dopri5"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_steps_made_agent_by_agent_give_the_bits_of_steps_made_stage_by_stage(delayed_network, method, threads,
+                                                                                 monkeypatch):
+    """With every link delayed the kernel makes an adaptive step agent by agent (all of an agent's stages in a row);
+    stage by stage (as with a T = 0 link) gives the same samples, states, steps and evaluations."""
+    from afsmc_blocks.engines import flat_adaptive
+
+    record = Record.of(["x1", "u", "s", "summary", "states", "links"], agents=(1, 2, 777, N))
+    runs = []
+    for by_agent in (True, False):
+        monkeypatch.setattr(flat_adaptive, "STEPS_BY_AGENT", by_agent)
+        runs.append(simulate(delayed_network, 0.08, engine="flat", backend="c", method=method, output_step=0.02,
+                             record=record, threads=threads))
+    first, other = runs
+    assert first.t.size == 5 and first.steps > 4 and first.every_step.t.size == first.steps + 1
+    np.testing.assert_array_equal(other.outputs, first.outputs)
+    np.testing.assert_array_equal(other.states, first.states)
+    np.testing.assert_array_equal(other.every_step.t, first.every_step.t)  # the metric signals of every step
+    np.testing.assert_array_equal(other.every_step.outputs, first.every_step.outputs)
+    assert (other.steps, other.rejected_steps, other.rhs_evaluations) == (first.steps, first.rejected_steps,
+                                                                          first.rhs_evaluations)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_a_step_made_agent_by_agent_fails_as_one_made_stage_by_stage(threads, monkeypatch):
+    from afsmc_blocks.engines import flat_adaptive
+
+    failing_network = _network("star", bad=1999)  # a leaf of the star tips over
+    errors = []
+    for by_agent in (True, False):
+        monkeypatch.setattr(flat_adaptive, "STEPS_BY_AGENT", by_agent)
+        with pytest.raises(SimulationDivergedError) as info:
+            simulate(failing_network, 0.5, engine="flat", backend="c", method="bs23", output_step=0.002,
+                     record=Record.of("summary"), threads=threads)
+        errors.append(info.value)
+    assert str(errors[0]) == str(errors[1]) and "agent 1999" in str(errors[0])
+    np.testing.assert_array_equal(errors[0].partial.outputs, errors[1].partial.outputs)
+    assert errors[0].partial.t.size > 3
+
+
+def test_a_step_whose_agent_fails_within_it_is_made_again_stage_by_stage(monkeypatch):
+    """Agent 4 pitches towards 90 degrees so fast that a stage inside a step finds Phi singular: the step made agent
+    by agent is made again stage by stage, which reports what it always has."""
+    from afsmc_blocks.engines import flat_adaptive
+
+    agents = [AgentSpec(quadrotor(), {"x": 0.1 * k}) for k in range(6)]
+    agents[3] = AgentSpec(quadrotor(), {"theta": 1.55, "thetadot": 100.0})
+    network = build_network(graph.star(6), agents, reference=[1.0, 1.0], delay=0.05)
+    errors = []
+    for by_agent in (True, False):
+        monkeypatch.setattr(flat_adaptive, "STEPS_BY_AGENT", by_agent)
+        with pytest.raises(SingularPhiError) as info:
+            simulate(network, 0.3, engine="flat", backend="c", method="bs23", output_step=1e-4)
+        errors.append(info.value)
+    assert str(errors[0]) == str(errors[1]) and "agent 4: Phi is singular" in str(errors[0])
+    assert errors[0].time == errors[1].time > 0
+    np.testing.assert_array_equal(errors[0].partial.outputs, errors[1].partial.outputs)
+    assert errors[0].partial.t.size >= 2

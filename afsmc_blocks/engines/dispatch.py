@@ -21,6 +21,7 @@ import numpy as np
 from .. import defaults
 from ..errors import CompiledBackendError, SimulationDivergedError
 from ..network import Network
+from ..pages import ordinary_pages
 from .columns import describe_result
 from .flat_adaptive import ADAPTIVE_METHODS
 from .grid import check_horizon, output_times
@@ -291,6 +292,7 @@ def resolve_backend(network: Network, backend: str = "auto", method: str = "rk4"
     return _resolve(network, "flat", backend, method).backend
 
 
+@ordinary_pages()
 def simulate(model, t_final: float, *, engine: str = "blocks", method: str = "rk4", backend: str = "auto",
              dt: float | None = None, x0=None, output_step: float | None = None, progress: bool = False,
              consistent_start: bool | None = None, rtol: float | None = None, atol: float | None = None,

@@ -186,6 +186,10 @@ PAIRS: dict[str, EmbeddedPair] = {
 ADAPTIVE_METHODS = tuple(PAIRS)
 #: At most this many breakpoints are placed (sums of delays); later kinks are left to the error control.
 _MAX_BREAKPOINTS = 100_000
+#: When every link is delayed, the kernel makes each step agent by agent, every stage of an agent while its stage
+#: vectors are in the cache (flat_engine.c, adaptive_stages); False makes it stage by stage, as it does with a T = 0
+#: link (the same bits: the tests compare the two).
+STEPS_BY_AGENT = True
 
 
 def breakpoints(delays, t_final: float, depth: int = 3) -> np.ndarray:
@@ -248,7 +252,8 @@ class _Adaptive(ctypes.Structure):
                 *[(k, ctypes.c_long) for k in ("x_xpart", "x_x", "x_terms", "x_w", "x_sh", "x_z")],
                 ("n_ftap", ctypes.c_long),
                 *[(k, P_LONG) for k in ("ftap_row", "ftap_xtap", "ftap_in_ptr", "ftap_in_xtap")],
-                *[(k, P_DOUBLE) for k in ("ftap_delay", "ftap_in_weight", "ftap_buf")],
+                *[(k, P_DOUBLE) for k in ("ftap_delay", "ftap_in_weight", "ftap_buf")], ("ftap_stride", ctypes.c_long),
+                ("by_agent", ctypes.c_long),
                 ("link_ftap", P_LONG), ("p0", P_DOUBLE),
                 *[(k, ctypes.c_long) for k in ("n_bp", "bp_next", "n_samples", "sample_next")],
                 *[(k, P_DOUBLE) for k in ("bp", "t_samples")],
@@ -376,7 +381,8 @@ class AdaptiveRun:
             "ftap_in_xtap": taps.ftap_in_xtap if len(taps.ftap_in_xtap) else np.zeros(1, dtype=LONG),
             "ftap_delay": taps.ftap_delay,
             "ftap_in_weight": taps.ftap_in_weight if len(taps.ftap_in_weight) else np.zeros(1),
-            "ftap_buf": np.zeros((max(len(taps.ftap_row), 1), 13 * n)), "link_ftap": taps.link_ftap,
+            # a copy of the f-taps for each stage after the first (a step made agent by agent delivers them first)
+            "ftap_buf": np.zeros((pair.stages - 1, max(len(taps.ftap_row), 1), 13 * n)), "link_ftap": taps.link_ftap,
             "p0": np.zeros((N, 5 * n)), "bp": breakpoints(model.delay, t_final),
             "t_samples": np.ascontiguousarray(sample_times, dtype=float), "K": np.zeros((pair.stages, S)),
             "xn": np.zeros(S), "xq": np.zeros(S), "dq": np.zeros(S)}
@@ -387,7 +393,8 @@ class AdaptiveRun:
                             rtol=rtol, atol=atol, h_max=h_max,
                             safety=0.9, fac_min=0.2, fac_max=5.0, n_hist=len(hist_row), hist_width=int(hist_nz.sum()),
                             d_max=float(taps.xtap_delay.max(initial=0.0)), n_xtap=len(taps.xtap_row), xw=xw,
-                            n_ftap=len(taps.ftap_row), n_bp=len(self.arrays["bp"]), n_samples=len(sample_times),
+                            n_ftap=len(taps.ftap_row), ftap_stride=max(len(taps.ftap_row), 1) * 13 * n,
+                            by_agent=int(STEPS_BY_AGENT), n_bp=len(self.arrays["bp"]), n_samples=len(sample_times),
                             t=0.0, h=min(float(first_step), h_max), err_old=1e-4, **offsets)
         entry = _DOUBLE_BYTES * (2 + pair.history_values * self.ad.hist_width)
         budget = None if history_budget is None else history_budget - 2 * _DOUBLE_BYTES * self.ad.hist_width

@@ -35,9 +35,11 @@
  * bound by the memory's bandwidth, which a second core hardly raises. So an evaluation in which no link
  * delivers a packet of the same evaluation (every link delayed: the adaptive methods' steps, RK4 without
  * T = 0 links) is one pass over the agents, each evaluated whole (own terms, received x-parts and s,
- * control, derivative) while its rows are in the cache; an adaptive stage forms each agent's stage state
- * just before its own terms and, at the last stage, its error ratio just after its derivative; and an
- * accepted step copies its new state and derivative and checks them agent by agent in one pass.
+ * control, derivative) while its rows are in the cache, its work row on the stack unless something reads
+ * it after the evaluation; an adaptive step, whose stages then read no other agent's stages of the step,
+ * makes all the stages of an agent in a row (adaptive_stages), each stage state formed just before the
+ * agent's own terms and the error ratio just after its last derivative; and an accepted step copies its
+ * new state and derivative and checks them agent by agent in one pass.
  */
 
 #include <math.h>
@@ -166,12 +168,13 @@ static void deliver(Net *net, long step, int stage, int current) {
     net->delayed_only = !now_packets;
 }
 
-/* sum_j a_ij delivered_j[first .. first + count) for receiver row i */
-static void receive(const Net *net, long i, long first, long count, double *restrict out) {
+/* sum_j a_ij delivered_j[first .. first + count) for receiver row i, each delivered packet read `shift` values
+ * after where net->dl points (an adaptive stage's own copy of the taps; 0 otherwise) */
+static void receive(const Net *net, long i, long first, long count, long shift, double *restrict out) {
     for (long k = 0; k < count; k++) out[k] = 0.0;
     for (long q = net->in_ptr[i]; q < net->in_ptr[i + 1]; q++) {
         long l = net->in_link[q];
-        const double *restrict p = net->dl[l] + first;
+        const double *restrict p = net->dl[l] + shift + first;
         double a = net->link_weight[l];
         for (long k = 0; k < count; k++) out[k] += a * p[k];
     }
@@ -252,11 +255,12 @@ static inline void stage_error(const Stage *st, long row, long N, long lo, long 
 /* The evaluation of one agent (evaluation position q, plant state z, controller states c) in three parts, each 0
  * when its checks pass: its own terms (x, w, f1, Jf, Phi; the x-parts of its packet); its received x-parts and s
  * (slide writes the s part of its packet); its received s, control and derivative (1: non-finite inputs,
- * 2: singular Phi), then its error ratio. */
-static int agent_own(Net *net, long q, const double *z) {
+ * 2: singular Phi), then its error ratio. `a` is where the agent's work goes: its work row, which the samples,
+ * the summary, the ring and the failure reports read after the evaluation, or a row of its own on the stack when
+ * nothing reads it after (an adaptive method's inner stages); `shift` is receive's. */
+static int agent_own(Net *net, long q, const double *z, double *a) {
     const long n = net->n, i = net->order[q];
     const Kind *K = &KINDS[net->kind[i]];
-    double *a = net->work + i * net->ws;
     const double *pm = net->prm + net->prm_off[i];
     K->own(z, pm, a + net->w_x, a + net->w_w, a + net->w_terms, a + net->w_sh);
     int bad = !all_finite(a + net->w_x, 4 * n) || !all_finite(a + net->w_w, K->m);
@@ -266,10 +270,9 @@ static int agent_own(Net *net, long q, const double *z) {
     return bad;
 }
 
-static int agent_slide(Net *net, long q) {
+static int agent_slide(Net *net, long q, double *a, long shift) {
     const long n = net->n, i = net->order[q];
-    double *a = net->work + i * net->ws;
-    receive(net, i, 0, 4 * n, a + net->w_R);
+    receive(net, i, 0, 4 * n, shift, a + net->w_R);
     if (!all_finite(a + net->w_R, 4 * n)) return 1;
     const Kind *K = &KINDS[net->kind[i]];
     const double *g = net->prm + net->prm_off[i] + 2 * K->np;
@@ -277,11 +280,11 @@ static int agent_slide(Net *net, long q) {
     return 0;
 }
 
-static int agent_control(Net *net, long q, const double *z, const double *c, double *xdot, const Stage *st) {
+static int agent_control(Net *net, long q, const double *z, const double *c, double *xdot, const Stage *st,
+                         double *a, long shift) {
     const long n = net->n, i = net->order[q];
     const Kind *K = &KINDS[net->kind[i]];
-    double *a = net->work + i * net->ws;
-    receive(net, i, 4 * n, n, a + net->w_Rs);
+    receive(net, i, 4 * n, n, shift, a + net->w_Rs);
     if (!all_finite(a + net->w_Rs, n) || !all_finite(c, K->nc)) return 1;
     const double *pm = net->prm + net->prm_off[i], *pt = pm + K->np, *g = pm + 2 * K->np;
     double tol = g[8 + n];
@@ -294,6 +297,15 @@ static int agent_control(Net *net, long q, const double *z, const double *c, dou
     K->dyn(z, a + net->w_u, pt, pm, a + net->w_sh, xdot + net->z_off[i]);
     if (st && st->err) stage_error(st, i, net->N, net->z_off[i], net->c_off[i] + K->nc);
     return 0;
+}
+
+/* One agent's whole evaluation (the one-pass evaluation's): 0, or fused_failure's flag of its first failed check */
+static int agent_evaluate(Net *net, long q, const double *z, double *xdot, const Stage *st, double *a, long shift) {
+    const long i = net->order[q];
+    if (agent_own(net, q, z, a)) return 1;
+    if (agent_slide(net, q, a, shift)) return 2;
+    int c = agent_control(net, q, z, z + (net->c_off[i] - net->z_off[i]), xdot, st, a, shift);
+    return c ? 2 + c : 0;
 }
 
 static int singular_phi(const Net *net, double t, long q, double *info) {
@@ -325,10 +337,11 @@ static int fused_failure(const Net *net, double t, double *info) {
 
 /* The network's derivative at (t, X) into xdot, with what every link delivers already in net->dl (and, with st,
  * the stage's work of each agent around its evaluation; X is then st->X). When no link delivers a packet of this
- * evaluation (net->delayed_only) each agent is evaluated whole in one pass; else in three passes (own terms,
- * received x-parts and s, then group by group received s, control and derivative), the checks of a group's inputs
- * before its control as the numpy engine makes them. */
-static int evaluate(Net *net, double t, const double *X, double *xdot, double *info, const Stage *st) {
+ * evaluation (net->delayed_only) each agent is evaluated whole in one pass, in its work row when `keep` (something
+ * reads the work rows after: a sample, the summary, the ring) and else on the stack; otherwise in three passes (own
+ * terms, received x-parts and s, then group by group received s, control and derivative), the checks of a group's
+ * inputs before its control as the numpy engine makes them. */
+static int evaluate(Net *net, double t, const double *X, double *xdot, double *info, const Stage *st, int keep) {
     const long N = net->N;
     unsigned char *flag = net->flag;
     long bad;
@@ -343,11 +356,10 @@ static int evaluate(Net *net, double t, const double *X, double *xdot, double *i
                 if (!st->kept) z = own_state;
                 stage_state(st, lo, hi, st->kept ? st->X + lo : own_state);
             }
-            int f = agent_own(net, q, z) ? 1 : agent_slide(net, q) ? 2 : 0;
-            if (!f) {
-                int c = agent_control(net, q, z, z + (net->c_off[i] - lo), xdot, st);
-                f = c ? 2 + c : 0;
-            }
+            double own_row[net->ws], *row = net->work + i * net->ws;
+            int f = agent_evaluate(net, q, z, xdot, st, keep ? row : own_row, 0);
+            if (f && !keep)  /* the failure's report reads the work row */
+                for (long k = 0; k < net->ws; k++) row[k] = own_row[k];
             flag[q] = (unsigned char)f;
             if (f) any = 1;
         }
@@ -357,18 +369,19 @@ static int evaluate(Net *net, double t, const double *X, double *xdot, double *i
     for (long q = 0; q < N; q++) {
         const long i = net->order[q], lo = net->z_off[i];
         if (st) stage_state(st, lo, net->c_off[i] + KINDS[net->kind[i]].nc, st->X + lo);
-        flag[q] = (unsigned char)agent_own(net, q, X + lo);
+        flag[q] = (unsigned char)agent_own(net, q, X + lo, net->work + net->order[q] * net->ws);
     }
     if ((bad = first_flag(flag, N)) >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[bad]);
     PARALLEL(net, N)
-    for (long q = 0; q < N; q++) flag[q] = (unsigned char)agent_slide(net, q);
+    for (long q = 0; q < N; q++) flag[q] = (unsigned char)agent_slide(net, q, net->work + net->order[q] * net->ws, 0);
     if ((bad = first_flag(flag, N)) >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[bad]);
     for (long grp = 0; grp < net->n_groups; grp++) {
         const long first = net->group_ptr[grp], count = net->group_ptr[grp + 1] - first;
         PARALLEL(net, count)
         for (long q = first; q < first + count; q++) {
             const long i = net->order[q];
-            flag[q - first] = (unsigned char)agent_control(net, q, X + net->z_off[i], X + net->c_off[i], xdot, st);
+            flag[q - first] = (unsigned char)agent_control(net, q, X + net->z_off[i], X + net->c_off[i], xdot, st,
+                                                            net->work + i * net->ws, 0);
         }
         long singular = -1;
         for (long q = 0; q < count; q++) {
@@ -564,7 +577,7 @@ static int accept_state(const Net *net, double *restrict X, const double *restri
  * (the constant pre-history P(0) of docs/theory.md §10). */
 int afsmc_flat_start(Net *net, const double *X, double *info) {
     deliver(net, 0, 0, 1);
-    int code = evaluate(net, 0.0, X, net->k1, info, NULL);
+    int code = evaluate(net, 0.0, X, net->k1, info, NULL, 1);
     if (code != OK) return code;
     for (long step = 0; step < net->ring_len; step++)
         for (int stage = 0; stage < 4; stage++) record(net, step, stage);
@@ -586,7 +599,7 @@ static int step_stage(void *context, int stage, double tau, const double *x, dou
     Net *net = c->net;
     int code;
     deliver(net, c->step, stage, 0);
-    if ((code = evaluate(net, c->t + tau, x, dx, c->info, NULL)) != OK) return code;
+    if ((code = evaluate(net, c->t + tau, x, dx, c->info, NULL, 1)) != OK) return code;
     record(net, c->step, stage);
     if (stage == 0) keep_step(net, c->step, c->t, x, dx, c->t_out, c->y_out, c->n_out, c->x_out, c->progress);
     return OK;
@@ -620,7 +633,7 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
         /* the packets at t_final need the stage-0 history of step n1 */
         double t = (double)n1 * h;
         deliver(net, n1, 0, 0);
-        if ((code = evaluate(net, t, X, net->k1, info, NULL)) != OK) return code;
+        if ((code = evaluate(net, t, X, net->k1, info, NULL, 1)) != OK) return code;
         keep_step(net, n1, t, X, net->k1, t_out, y_out, n_out, x_out, progress);
     }
     return OK;
@@ -676,7 +689,9 @@ typedef struct {
     long n_ftap;
     const long *ftap_row, *ftap_xtap, *ftap_in_ptr, *ftap_in_xtap;
     const double *ftap_delay, *ftap_in_weight;
-    double *ftap_buf;  /* (n_ftap, 5n + 4n + 4n): packet, R, e */
+    double *ftap_buf;  /* (stages - 1, n_ftap, 5n + 4n + 4n): packet, R, e; a copy per stage of a one-pass step */
+    long ftap_stride;  /* the values of one copy */
+    long by_agent;     /* make a step agent by agent when every link is delayed (adaptive_stages); 0: stage by stage */
     const long *link_ftap;  /* per link: its f-tap, or -1 for T = 0 */
     double *p0;            /* (N, 5n): the t = 0 packets */
     /* breakpoints (ascending, the last one t_final) and sample times (ascending, the first 0) */
@@ -813,8 +828,8 @@ static void history_state(const Adaptive *ad, long slot, double tau, double *z) 
 }
 
 /* What the delayed links deliver at time t: the f-taps rebuilt from the history (point_links made every
- * link read its f-tap, or the current packet for T = 0). */
-static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
+ * link read its f-tap, or the current packet for T = 0), into the f-taps' copy that starts `shift` values on. */
+static int deliver_history(Net *net, Adaptive *ad, double t, double *info, long shift) {
     const long n = net->n, size = 5 * n;
     unsigned char *flag = net->flag;
     long bad;
@@ -839,7 +854,7 @@ static int deliver_history(Net *net, Adaptive *ad, double t, double *info) {
     PARALLEL(net, ad->n_ftap)
     for (long f = 0; f < ad->n_ftap; f++) {
         long row = ad->ftap_row[f];
-        double *p = ad->ftap_buf + f * (13 * n), *R = p + 5 * n, *e = p + 9 * n;
+        double *p = ad->ftap_buf + shift + f * (13 * n), *R = p + 5 * n, *e = p + 9 * n;
         flag[f] = 0;
         if (t - ad->ftap_delay[f] <= 0.0) {
             for (long k = 0; k < size; k++) p[k] = ad->p0[row * size + k];
@@ -878,10 +893,68 @@ static void point_links(Net *net, const Adaptive *ad) {
 }
 
 static int evaluate_at(Net *net, Adaptive *ad, double t, const double *X, double *xdot, double *info,
-                       const Stage *st) {
+                       const Stage *st, int keep) {
     ad->evaluations++;
-    int code = deliver_history(net, ad, t, info);
-    return code != OK ? code : evaluate(net, t, X, xdot, info, st);
+    int code = deliver_history(net, ad, t, info, 0);
+    return code != OK ? code : evaluate(net, t, X, xdot, info, st, keep);
+}
+
+/* The stages 2 .. M of a step from (t, X) of size h into K (the last one's state into xn, its error ratios into
+ * net->agent_err), one stage after the other; the evaluations are counted, the first failure is returned. */
+static int stages_in_turn(Net *net, Adaptive *ad, const double *tj, double h, const double *X, double *xn,
+                          double *K, double *info) {
+    const long S = net->n_state, M = ad->stages;
+    Stage st = {.S = S, .h = h, .x0 = X, .K = K, .e = ad->E, .atol = ad->atol, .rtol = ad->rtol};
+    int failed = OK;
+    for (long j = 1; j < M && failed == OK; j++) {
+        st.terms = j;
+        st.a = ad->A + j * M;
+        st.X = j == M - 1 ? xn : ad->xq;
+        if (j == M - 1) st.n_err = M, st.err = net->agent_err, st.kept = 1;  /* xn: the step's new state */
+        failed = evaluate_at(net, ad, tj[j], st.X, K + j * S, info, &st, j == M - 1);
+    }
+    return failed;
+}
+
+/* The stages 2 .. M of a step, as stages_in_turn makes them, but agent after agent when every link is delayed: a
+ * stage at t + c h <= t + h reads the history at t + c h - T <= t (h never exceeds the shortest delay), so no agent
+ * reads another's stages of the step, and each agent makes all of its stages while its stage vectors are in the
+ * cache (stage by stage, at 10^5 agents, every stage reads the earlier stages of every agent from memory again,
+ * which bounds what a second thread adds). The f-taps of every stage are delivered first, each stage into its own
+ * copy. Every value is made by the same operations in the same order, so the results are those of stages_in_turn;
+ * a step in which a tap or an agent fails is made again by stages_in_turn, which reports the failure and counts
+ * the evaluations as it always has (failed steps are rejected and rare: their cost does not matter). */
+static int adaptive_stages(Net *net, Adaptive *ad, double t, double h, int lands, double bp, const double *X,
+                           double *xn, double *K, double *info) {
+    const long S = net->n_state, M = ad->stages, N = net->N;
+    double tj[M];
+    for (long j = 1; j < M; j++) tj[j] = lands && j == M - 1 ? bp : t + ad->C[j] * h;
+    if (!net->delayed_only || !ad->by_agent) return stages_in_turn(net, ad, tj, h, X, xn, K, info);
+    for (long j = 1; j < M; j++)
+        if (deliver_history(net, ad, tj[j], info, (j - 1) * ad->ftap_stride) != OK)
+            return stages_in_turn(net, ad, tj, h, X, xn, K, info);
+    int any = 0;
+    PARALLEL_AGENTS_ANY(net, N, any)
+    for (long q = 0; q < N; q++) {
+        const long i = net->order[q], lo = net->z_off[i], hi = net->c_off[i] + KINDS[net->kind[i]].nc;
+        double state[hi > lo ? hi - lo : 1], own_row[net->ws];
+        for (long j = 1; j < M; j++) {
+            const int last = j == M - 1;  /* the step's new state, kept (xn), with the agent's work (the summary's) */
+            Stage st = {.S = S, .terms = j, .a = ad->A + j * M, .h = h, .x0 = X, .K = K, .e = ad->E,
+                        .atol = ad->atol, .rtol = ad->rtol, .X = xn};  /* X: the error ratio's new state */
+            if (last) st.n_err = M, st.err = net->agent_err;
+            double *z = last ? xn + lo : state;
+            stage_state(&st, lo, hi, z);
+            if (agent_evaluate(net, q, z, K + j * S, &st, last ? net->work + i * net->ws : own_row,
+                               (j - 1) * ad->ftap_stride)) {
+                any = 1;
+                break;
+            }
+        }
+    }
+    if (any) return stages_in_turn(net, ad, tj, h, X, xn, K, info);
+    ad->evaluations += M - 1;
+    return OK;
 }
 
 static void write_sample(const Net *net, Adaptive *ad, double t, const double *X, double *t_out, double *y_out,
@@ -900,7 +973,7 @@ int afsmc_adaptive_start(Net *net, Adaptive *ad, const double *X, double *t_out,
     const long size = 5 * net->n;
     deliver(net, 0, 0, 1);
     ad->evaluations++;
-    int code = evaluate(net, 0.0, X, ad->K, info, NULL);
+    int code = evaluate(net, 0.0, X, ad->K, info, NULL, 1);
     if (code != OK) return code;
     PARALLEL(net, net->N)
     for (long i = 0; i < net->N; i++)
@@ -931,19 +1004,8 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         if (h >= to_bp - eps) h = to_bp;
         else if (h > 0.5 * to_bp) h = 0.5 * to_bp;  /* no sliver before a breakpoint */
         const int lands = h == to_bp;  /* then the step ends on bp itself, not on t + (bp - t) */
-        /* the stages 2 .. M (stage 1 is the last accepted one's last stage: FSAL): each agent's stage state
-         * X + h sum_i a_ji K_i is formed in the evaluation, just before the agent's own terms, and at the last
-         * stage its ratio of the error estimate h sum_i E_i K_i to the tolerance just after its derivative */
-        Stage st = {.S = S, .h = h, .x0 = X, .K = K, .e = ad->E, .atol = ad->atol, .rtol = ad->rtol};
-        int failed = OK;
-        for (long j = 1; j < M && failed == OK; j++) {
-            st.terms = j;
-            st.a = ad->A + j * M;
-            st.X = j == M - 1 ? xn : ad->xq;
-            if (j == M - 1) st.n_err = M, st.err = net->agent_err, st.kept = 1;  /* xn: the step's new state */
-            double tj = lands && j == M - 1 ? bp : t + ad->C[j] * h;
-            failed = evaluate_at(net, ad, tj, st.X, K + j * S, info, &st);
-        }
+        /* the stages 2 .. M (stage 1 is the last accepted one's last stage: FSAL) */
+        int failed = adaptive_stages(net, ad, t, h, lands, bp, X, xn, K, info);
         double err = 0.0;
         long worst = 0;
         if (failed == OK) {
@@ -982,7 +1044,7 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
                         .x0 = X, .K = K, .X = ad->xq, .atol = ad->atol, .rtol = ad->rtol};
             if (ts >= t_new - eps) at.x0 = xn;  /* no terms: xn itself */
             else at.terms = M, at.deg = ad->deg;
-            if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info, &at)) != OK) return code;
+            if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info, &at, 1)) != OK) return code;
             write_sample(net, ad, ts, ad->xq, t_out, y_out, n_out, x_out, progress);
         }
         ring_trim(ad, t_new);  /* after the samples, which look back from times before t_new */

@@ -111,7 +111,9 @@ def run_bytes(model, plan, samples: int, *, ring_steps=None, method: str | None 
         values = 3 if method == "dopri5" else 2  # per plant state and step (EmbeddedPair.history_values)
         nz = int(model.plant_states.max(initial=0))
         estimate["stages"] = (stages + 5) * S * _DOUBLE
-        estimate["taps"] = ((N + 2 * L) * (10 * n + 3 * n * n + m + 16 + nz) + L * 13 * n + N * 5 * n) * _DOUBLE
+        # x-taps, the f-taps of every stage after the first, the t = 0 packets
+        estimate["taps"] = ((N + 2 * L) * (10 * n + 3 * n * n + m + 16 + nz) + (stages - 1) * L * 13 * n
+                            + N * 5 * n) * _DOUBLE
         # the plant states of the senders of delayed links and of their in-neighbours, in the first block (it grows)
         senders = np.unique(model.sender[model.delay > 0])
         kept = np.union1d(senders, model.sender[np.isin(model.receiver, senders)]).astype(int)
