@@ -78,21 +78,28 @@ def delayed_network(request):
     return _network(request.param, shortest=0.01)
 
 
+def _by_agent_then_by_stage(monkeypatch, run):
+    """What ``run()`` returns (the error, for a run that expects one) with the adaptive steps made agent by agent,
+    then stage by stage (``flat_adaptive.STEPS_BY_AGENT``)."""
+    from afsmc_blocks.engines import flat_adaptive
+
+    results = []
+    for by_agent in (True, False):
+        monkeypatch.setattr(flat_adaptive, "STEPS_BY_AGENT", by_agent)
+        results.append(run())
+    return results
+
+
 @pytest.mark.parametrize("method", ["bs23", "dopri5"])
 @pytest.mark.parametrize("threads", [1, 2])
 def test_steps_made_agent_by_agent_give_the_bits_of_steps_made_stage_by_stage(delayed_network, method, threads,
                                                                                  monkeypatch):
     """With every link delayed the kernel makes an adaptive step agent by agent (all of an agent's stages in a row);
     stage by stage (as with a T = 0 link) gives the same samples, states, steps and evaluations."""
-    from afsmc_blocks.engines import flat_adaptive
-
     record = Record.of(["x1", "u", "s", "summary", "states", "links"], agents=(1, 2, 777, N))
-    runs = []
-    for by_agent in (True, False):
-        monkeypatch.setattr(flat_adaptive, "STEPS_BY_AGENT", by_agent)
-        runs.append(simulate(delayed_network, 0.08, engine="flat", backend="c", method=method, output_step=0.02,
-                             record=record, threads=threads))
-    first, other = runs
+    first, other = _by_agent_then_by_stage(monkeypatch, lambda: simulate(
+        delayed_network, 0.08, engine="flat", backend="c", method=method, output_step=0.02, record=record,
+        threads=threads))
     assert first.t.size == 5 and first.steps > 4 and first.every_step.t.size == first.steps + 1
     np.testing.assert_array_equal(other.outputs, first.outputs)
     np.testing.assert_array_equal(other.states, first.states)
@@ -104,16 +111,15 @@ def test_steps_made_agent_by_agent_give_the_bits_of_steps_made_stage_by_stage(de
 
 @pytest.mark.parametrize("threads", [1, 2])
 def test_a_step_made_agent_by_agent_fails_as_one_made_stage_by_stage(threads, monkeypatch):
-    from afsmc_blocks.engines import flat_adaptive
-
     failing_network = _network("star", bad=1999)  # a leaf of the star tips over
-    errors = []
-    for by_agent in (True, False):
-        monkeypatch.setattr(flat_adaptive, "STEPS_BY_AGENT", by_agent)
+
+    def run():
         with pytest.raises(SimulationDivergedError) as info:
             simulate(failing_network, 0.5, engine="flat", backend="c", method="bs23", output_step=0.002,
                      record=Record.of("summary"), threads=threads)
-        errors.append(info.value)
+        return info.value
+
+    errors = _by_agent_then_by_stage(monkeypatch, run)
     assert str(errors[0]) == str(errors[1]) and "agent 1999" in str(errors[0])
     np.testing.assert_array_equal(errors[0].partial.outputs, errors[1].partial.outputs)
     assert errors[0].partial.t.size > 3
@@ -122,17 +128,16 @@ def test_a_step_made_agent_by_agent_fails_as_one_made_stage_by_stage(threads, mo
 def test_a_step_whose_agent_fails_within_it_is_made_again_stage_by_stage(monkeypatch):
     """Agent 4 pitches towards 90 degrees so fast that a stage inside a step finds Phi singular: the step made agent
     by agent is made again stage by stage, which reports what it always has."""
-    from afsmc_blocks.engines import flat_adaptive
-
     agents = [AgentSpec(quadrotor(), {"x": 0.1 * k}) for k in range(6)]
     agents[3] = AgentSpec(quadrotor(), {"theta": 1.55, "thetadot": 100.0})
     network = build_network(graph.star(6), agents, reference=[1.0, 1.0], delay=0.05)
-    errors = []
-    for by_agent in (True, False):
-        monkeypatch.setattr(flat_adaptive, "STEPS_BY_AGENT", by_agent)
+
+    def run():
         with pytest.raises(SingularPhiError) as info:
             simulate(network, 0.3, engine="flat", backend="c", method="bs23", output_step=1e-4)
-        errors.append(info.value)
+        return info.value
+
+    errors = _by_agent_then_by_stage(monkeypatch, run)
     assert str(errors[0]) == str(errors[1]) and "agent 4: Phi is singular" in str(errors[0])
     assert errors[0].time == errors[1].time > 0
     np.testing.assert_array_equal(errors[0].partial.outputs, errors[1].partial.outputs)

@@ -187,13 +187,19 @@ static long first_flag(const unsigned char *flag, long count) {
     return -1;
 }
 
+/* one past the last state of agent row i: its states are X[z_off[i] .. agent_end), plant then controller, and the
+ * agents' ranges tile the state in row order (kernel.py checks it) */
+static inline long agent_end(const Net *net, long i) { return net->c_off[i] + KINDS[net->kind[i]].nc; }
+
 /* What an adaptive method's stage does around its evaluation, agent by agent, while the agent's rows are in the
- * cache (an agent's states are X[z_off .. c_off + nc), the agents' ranges tile the state in row order): before
+ * cache (an agent's states are X[z_off .. agent_end)): before
  * its own terms its stage state X = x0 + sum_{i < terms} (h a_i) K_i (the terms in the order of i, those of
  * h a_i = 0 left out), and, when err is set, after its derivative the ratio of the error estimate
  * sum_{i < n_err} (h e_i) K_i to the tolerance atol + rtol max(|x0|, |X|): the largest over its states (the first
  * of equals; the first NaN ends the search) into err[row] and where, as a double, into err[N + row]. Unless `kept`,
- * the stage state is needed by the evaluation only: a one-pass evaluation keeps it with the agent (out of X). With
+ * the stage state and the agents' work are needed by the evaluation only (an inner stage; a kept one is the step's
+ * new state or a sample's, whose outputs, summary and metric signals are read from the work rows after it): a
+ * one-pass evaluation keeps them with the agent, on the stack. With
  * deg > 0 the state is a sample's: the dense output of the step at theta (the terms: its stages). */
 typedef struct {
     long S, terms, n_err, kept;
@@ -295,7 +301,7 @@ static int agent_control(Net *net, long q, const double *z, const double *c, dou
     for (long k = 0; k < n; k++) scale *= ds[1];
     if (!isfinite(ds[0]) || fabs(ds[0]) <= tol * scale) return 2;
     K->dyn(z, a + net->w_u, pt, pm, a + net->w_sh, xdot + net->z_off[i]);
-    if (st && st->err) stage_error(st, i, net->N, net->z_off[i], net->c_off[i] + K->nc);
+    if (st && st->err) stage_error(st, i, net->N, net->z_off[i], agent_end(net, i));
     return 0;
 }
 
@@ -337,24 +343,25 @@ static int fused_failure(const Net *net, double t, double *info) {
 
 /* The network's derivative at (t, X) into xdot, with what every link delivers already in net->dl (and, with st,
  * the stage's work of each agent around its evaluation; X is then st->X). When no link delivers a packet of this
- * evaluation (net->delayed_only) each agent is evaluated whole in one pass, in its work row when `keep` (something
- * reads the work rows after: a sample, the summary, the ring) and else on the stack; otherwise in three passes (own
- * terms, received x-parts and s, then group by group received s, control and derivative), the checks of a group's
- * inputs before its control as the numpy engine makes them. */
-static int evaluate(Net *net, double t, const double *X, double *xdot, double *info, const Stage *st, int keep) {
+ * evaluation (net->delayed_only) each agent is evaluated whole in one pass, in its work row unless the stage is not
+ * kept (then on the stack; without a stage the rows are read after: the ring, the samples, the summary); otherwise
+ * in three passes (own terms, received x-parts and s, then group by group received s, control and derivative), the
+ * checks of a group's inputs before its control as the numpy engine makes them. */
+static int evaluate(Net *net, double t, const double *X, double *xdot, double *info, const Stage *st) {
     const long N = net->N;
     unsigned char *flag = net->flag;
     long bad;
     if (net->delayed_only) {
+        const int keep = !st || st->kept;
         int any = 0;
         PARALLEL_AGENTS_ANY(net, N, any)
         for (long q = 0; q < N; q++) {
-            const long i = net->order[q], lo = net->z_off[i], hi = net->c_off[i] + KINDS[net->kind[i]].nc;
+            const long i = net->order[q], lo = net->z_off[i], hi = agent_end(net, i);
             double own_state[hi > lo ? hi - lo : 1];  /* the stage state when it is not kept */
             const double *z = X + lo;
             if (st) {
-                if (!st->kept) z = own_state;
-                stage_state(st, lo, hi, st->kept ? st->X + lo : own_state);
+                if (!keep) z = own_state;
+                stage_state(st, lo, hi, keep ? st->X + lo : own_state);
             }
             double own_row[net->ws], *row = net->work + i * net->ws;
             int f = agent_evaluate(net, q, z, xdot, st, keep ? row : own_row, 0);
@@ -368,7 +375,7 @@ static int evaluate(Net *net, double t, const double *X, double *xdot, double *i
     PARALLEL(net, N)
     for (long q = 0; q < N; q++) {
         const long i = net->order[q], lo = net->z_off[i];
-        if (st) stage_state(st, lo, net->c_off[i] + KINDS[net->kind[i]].nc, st->X + lo);
+        if (st) stage_state(st, lo, agent_end(net, i), st->X + lo);
         flag[q] = (unsigned char)agent_own(net, q, X + lo, net->work + net->order[q] * net->ws);
     }
     if ((bad = first_flag(flag, N)) >= 0) return fail(info, NONFINITE_SIGNALS, t, net->order[bad]);
@@ -544,9 +551,8 @@ static void keep_step(Net *net, long step, double t, const double *x, const doub
 /* agent row i's states (plant then controller, X[z_off .. c_off + nc)) hold a non-finite value, or its plant is
  * outside its domain */
 static inline int agent_diverged(const Net *net, const double *X, long i) {
-    const Kind *K = &KINDS[net->kind[i]];
-    const long lo = net->z_off[i], hi = net->c_off[i] + K->nc;
-    return !all_finite(X + lo, hi - lo) || K->domain(X + lo);
+    const long lo = net->z_off[i];
+    return !all_finite(X + lo, agent_end(net, i) - lo) || KINDS[net->kind[i]].domain(X + lo);
 }
 
 /* a non-finite state or a plant outside its domain (the caller finds which, as numpy does) */
@@ -565,7 +571,7 @@ static int accept_state(const Net *net, double *restrict X, const double *restri
     int bad = 0;
     PARALLEL_ANY(net, net->N, bad)
     for (long i = 0; i < net->N; i++) {
-        const long lo = net->z_off[i], hi = net->c_off[i] + KINDS[net->kind[i]].nc;
+        const long lo = net->z_off[i], hi = agent_end(net, i);
         for (long k = lo; k < hi; k++) X[k] = xn[k];
         for (long k = lo; k < hi; k++) k_first[k] = k_last[k];
         if (agent_diverged(net, X, i)) bad = 1;
@@ -577,7 +583,7 @@ static int accept_state(const Net *net, double *restrict X, const double *restri
  * (the constant pre-history P(0) of docs/theory.md §10). */
 int afsmc_flat_start(Net *net, const double *X, double *info) {
     deliver(net, 0, 0, 1);
-    int code = evaluate(net, 0.0, X, net->k1, info, NULL, 1);
+    int code = evaluate(net, 0.0, X, net->k1, info, NULL);
     if (code != OK) return code;
     for (long step = 0; step < net->ring_len; step++)
         for (int stage = 0; stage < 4; stage++) record(net, step, stage);
@@ -599,7 +605,7 @@ static int step_stage(void *context, int stage, double tau, const double *x, dou
     Net *net = c->net;
     int code;
     deliver(net, c->step, stage, 0);
-    if ((code = evaluate(net, c->t + tau, x, dx, c->info, NULL, 1)) != OK) return code;
+    if ((code = evaluate(net, c->t + tau, x, dx, c->info, NULL)) != OK) return code;
     record(net, c->step, stage);
     if (stage == 0) keep_step(net, c->step, c->t, x, dx, c->t_out, c->y_out, c->n_out, c->x_out, c->progress);
     return OK;
@@ -633,7 +639,7 @@ int afsmc_flat_run(Net *net, double *restrict X, long n0, long n1, int final, do
         /* the packets at t_final need the stage-0 history of step n1 */
         double t = (double)n1 * h;
         deliver(net, n1, 0, 0);
-        if ((code = evaluate(net, t, X, net->k1, info, NULL, 1)) != OK) return code;
+        if ((code = evaluate(net, t, X, net->k1, info, NULL)) != OK) return code;
         keep_step(net, n1, t, X, net->k1, t_out, y_out, n_out, x_out, progress);
     }
     return OK;
@@ -893,10 +899,10 @@ static void point_links(Net *net, const Adaptive *ad) {
 }
 
 static int evaluate_at(Net *net, Adaptive *ad, double t, const double *X, double *xdot, double *info,
-                       const Stage *st, int keep) {
+                       const Stage *st) {
     ad->evaluations++;
     int code = deliver_history(net, ad, t, info, 0);
-    return code != OK ? code : evaluate(net, t, X, xdot, info, st, keep);
+    return code != OK ? code : evaluate(net, t, X, xdot, info, st);
 }
 
 /* The stages 2 .. M of a step from (t, X) of size h into K (the last one's state into xn, its error ratios into
@@ -911,7 +917,7 @@ static int stages_in_turn(Net *net, Adaptive *ad, const double *tj, double h, co
         st.a = ad->A + j * M;
         st.X = j == M - 1 ? xn : ad->xq;
         if (j == M - 1) st.n_err = M, st.err = net->agent_err, st.kept = 1;  /* xn: the step's new state */
-        failed = evaluate_at(net, ad, tj[j], st.X, K + j * S, info, &st, j == M - 1);
+        failed = evaluate_at(net, ad, tj[j], st.X, K + j * S, info, &st);
     }
     return failed;
 }
@@ -936,7 +942,7 @@ static int adaptive_stages(Net *net, Adaptive *ad, double t, double h, int lands
     int any = 0;
     PARALLEL_AGENTS_ANY(net, N, any)
     for (long q = 0; q < N; q++) {
-        const long i = net->order[q], lo = net->z_off[i], hi = net->c_off[i] + KINDS[net->kind[i]].nc;
+        const long i = net->order[q], lo = net->z_off[i], hi = agent_end(net, i);
         double state[hi > lo ? hi - lo : 1], own_row[net->ws];
         for (long j = 1; j < M; j++) {
             const int last = j == M - 1;  /* the step's new state, kept (xn), with the agent's work (the summary's) */
@@ -973,7 +979,7 @@ int afsmc_adaptive_start(Net *net, Adaptive *ad, const double *X, double *t_out,
     const long size = 5 * net->n;
     deliver(net, 0, 0, 1);
     ad->evaluations++;
-    int code = evaluate(net, 0.0, X, ad->K, info, NULL, 1);
+    int code = evaluate(net, 0.0, X, ad->K, info, NULL);
     if (code != OK) return code;
     PARALLEL(net, net->N)
     for (long i = 0; i < net->N; i++)
@@ -1044,7 +1050,7 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
                         .x0 = X, .K = K, .X = ad->xq, .atol = ad->atol, .rtol = ad->rtol};
             if (ts >= t_new - eps) at.x0 = xn;  /* no terms: xn itself */
             else at.terms = M, at.deg = ad->deg;
-            if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info, &at, 1)) != OK) return code;
+            if ((code = evaluate_at(net, ad, ts, ad->xq, ad->dq, info, &at)) != OK) return code;
             write_sample(net, ad, ts, ad->xq, t_out, y_out, n_out, x_out, progress);
         }
         ring_trim(ad, t_new);  /* after the samples, which look back from times before t_new */
