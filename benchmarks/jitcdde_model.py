@@ -217,7 +217,50 @@ def jitcdde_network(network, labels: list[str]) -> JitcddeModel:
     delays = sorted({D for (_, D) in delayed})
     # the helpers are made in dependency order; jitcxde_common's own sort is recursive and quadratic (a
     # RecursionError from about a thousand helpers), so it is not run
+    helpers, rhs = _named(helpers, rhs)
     with mock.patch("jitcdde._jitcdde.sort_helpers", list):
-        dde = jitcdde(rhs, helpers=helpers, delays=delays, max_delay=max(delays), automatic_anchor_helpers=True,
-                      verbose=False)
+        dde = _Named(jitcdde)(rhs, helpers=helpers, delays=delays, max_delay=max(delays),
+                              automatic_anchor_helpers=True, verbose=False)
     return JitcddeModel(dde, len(helpers), per_agent, templates_s, time.perf_counter() - start)
+
+
+
+# ----------------------------------------------------------------------------- jitcdde's code generation, linear
+# compile_C names every helper in a table (``self.substitutions``: helper -> ``get_f_helper(k)``, the k-th helper
+# jitcdde computes) and substitutes the whole table into every helper and every entry of ``f``. SymEngine starts
+# each substitution by copying the table, so the code generation is quadratic in the helpers: 67 s of CPU at
+# N = 100, 1053 s at N = 300, hours at N = 1000, almost all of it these copies. The helpers are named here as jitcdde
+# would name them, each expression substituted with the names it uses only, and jitcdde's table keeps the anchors
+# (one per delay). The C jitcdde writes is the same text; its integration gives the same bits (checked at N = 30).
+def _named(helpers: list, rhs: list) -> tuple[list, list]:
+    """The helpers and equations with every helper written as jitcdde's ``get_f_helper(k)``."""
+    import symengine as se
+
+    get = se.Function("get_f_helper")
+    index = {symbol: get(k) for k, (symbol, _) in enumerate(helpers)}
+
+    def named(expression):
+        used = {s: index[s] for s in expression.free_symbols if s in index}
+        return expression.subs(used) if used else expression
+
+    return [(symbol, named(expression)) for symbol, expression in helpers], [named(e) for e in rhs]
+
+
+def _Named(jitcdde_class):
+    """jitcdde whose substitution table keeps only the anchors (its helpers already carry their names)."""
+
+    class AnchorsOnly(dict):
+        def __setitem__(self, key, value):
+            if str(value).startswith("get_f_anchor_helper"):
+                super().__setitem__(key, value)
+
+    class Named(jitcdde_class):
+        @property
+        def substitutions(self):
+            return self._named_substitutions
+
+        @substitutions.setter
+        def substitutions(self, table):
+            self._named_substitutions = AnchorsOnly(table)
+
+    return Named
