@@ -399,6 +399,14 @@ def _columns(values: np.ndarray, count: int) -> np.ndarray:
     return np.broadcast_to(values[:, None], (len(values), count)).T if values.ndim == 1 else values.T
 
 
+def _grown(rows: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``rows`` (the kernel's own array: nothing else views it) grown to ``shape``, more rows of the same columns, the
+    rows it holds kept and the new ones zero, in place: ``realloc`` moves a large block's pages without copying them
+    (doubling by copies took 5-9 % of a bs23 run that keeps every agent's metric signals)."""
+    rows.resize(shape, refcheck=False)
+    return rows
+
+
 class KernelNetwork:
     """A flattened network bound to a compiled kernel: the ``Net`` structure of ``flat_engine.c`` and its arrays.
 
@@ -646,16 +654,11 @@ class KernelNetwork:
         """
         if not self.every_step_labels:
             return
-        done = int(self.progress[2])
-        grown = np.zeros((rows, len(self.every_step_labels)))
-        grown[:done] = self.every_step[:done]
-        self.every_step = grown
-        self.net.f_out, self.net.f_cap = grown.ctypes.data_as(P_DOUBLE), rows
+        self.every_step = _grown(self.every_step, (rows, len(self.every_step_labels)))
+        self.net.f_out, self.net.f_cap = self.every_step.ctypes.data_as(P_DOUBLE), rows
         if times:
-            t = np.zeros(rows)
-            t[:done] = self.every_step_t[:done]
-            self.every_step_t = t
-            self.net.f_t = t.ctypes.data_as(P_DOUBLE)
+            self.every_step_t = _grown(self.every_step_t, (rows,))
+            self.net.f_t = self.every_step_t.ctypes.data_as(P_DOUBLE)
 
     @property
     def every_step_full(self) -> bool:
