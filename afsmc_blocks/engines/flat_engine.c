@@ -165,9 +165,9 @@ static int fail(double *info, int code, double t, long row) {
 }
 
 static int all_finite(const double *v, long count) {
-    for (long k = 0; k < count; k++)
-        if (!isfinite(v[k])) return 0;
-    return 1;
+    int finite = 1; /* no early exit: a vector loop (the counts are an agent's values) */
+    for (long k = 0; k < count; k++) finite &= isfinite(v[k]) != 0;
+    return finite;
 }
 
 /* What every link delivers in this evaluation: the current packet of its sender (T = 0, or every
@@ -333,6 +333,69 @@ static int agent_control(Net *net, long q, const double *z, const double *c, dou
     return 0;
 }
 
+/* Moving agents into and out of a block's lanes (structure of arrays): lane_in gathers value c < count of the
+ * AFSMC_LANES rows src[l] (c consecutive in each) into lanes[c AFSMC_LANES + l], lane_out scatters them back. With
+ * AVX-512 and 8 lanes, eight values of the eight rows at a time by an 8 x 8 transpose in registers (moves only: the
+ * same values as the scalar loop that does the rest). */
+#if defined(__AVX512F__) && AFSMC_LANES == 8
+#include <immintrin.h>
+/* the 8 x 8 transpose of the rows v0 .. v7 in place (written out, so that the values stay in registers) */
+#define AFSMC_TRANSPOSE8(v0, v1, v2, v3, v4, v5, v6, v7)                                                     \
+    do {                                                                                                    \
+        const __m512d t0 = _mm512_unpacklo_pd(v0, v1), t1 = _mm512_unpackhi_pd(v0, v1);                     \
+        const __m512d t2 = _mm512_unpacklo_pd(v2, v3), t3 = _mm512_unpackhi_pd(v2, v3);                     \
+        const __m512d t4 = _mm512_unpacklo_pd(v4, v5), t5 = _mm512_unpackhi_pd(v4, v5);                     \
+        const __m512d t6 = _mm512_unpacklo_pd(v6, v7), t7 = _mm512_unpackhi_pd(v6, v7);                     \
+        /* u0: columns 0 and 4 of rows 0-3, u1: 2 and 6, u2: 1 and 5, u3: 3 and 7; u4 .. u7: rows 4-7 */    \
+        const __m512d u0 = _mm512_shuffle_f64x2(t0, t2, 0x88), u1 = _mm512_shuffle_f64x2(t0, t2, 0xDD);     \
+        const __m512d u2 = _mm512_shuffle_f64x2(t1, t3, 0x88), u3 = _mm512_shuffle_f64x2(t1, t3, 0xDD);     \
+        const __m512d u4 = _mm512_shuffle_f64x2(t4, t6, 0x88), u5 = _mm512_shuffle_f64x2(t4, t6, 0xDD);     \
+        const __m512d u6 = _mm512_shuffle_f64x2(t5, t7, 0x88), u7 = _mm512_shuffle_f64x2(t5, t7, 0xDD);     \
+        v0 = _mm512_shuffle_f64x2(u0, u4, 0x88), v4 = _mm512_shuffle_f64x2(u0, u4, 0xDD);                   \
+        v1 = _mm512_shuffle_f64x2(u2, u6, 0x88), v5 = _mm512_shuffle_f64x2(u2, u6, 0xDD);                   \
+        v2 = _mm512_shuffle_f64x2(u1, u5, 0x88), v6 = _mm512_shuffle_f64x2(u1, u5, 0xDD);                   \
+        v3 = _mm512_shuffle_f64x2(u3, u7, 0x88), v7 = _mm512_shuffle_f64x2(u3, u7, 0xDD);                   \
+    } while (0)
+#endif
+
+static inline __attribute__((always_inline)) void lane_in(const double *const *src, long count,
+                                                          double *restrict lanes) {
+    long c = 0;
+#if defined(__AVX512F__) && AFSMC_LANES == 8
+    for (; c + 8 <= count; c += 8) {
+        __m512d v0 = _mm512_loadu_pd(src[0] + c), v1 = _mm512_loadu_pd(src[1] + c), v2 = _mm512_loadu_pd(src[2] + c),
+                v3 = _mm512_loadu_pd(src[3] + c), v4 = _mm512_loadu_pd(src[4] + c), v5 = _mm512_loadu_pd(src[5] + c),
+                v6 = _mm512_loadu_pd(src[6] + c), v7 = _mm512_loadu_pd(src[7] + c);
+        AFSMC_TRANSPOSE8(v0, v1, v2, v3, v4, v5, v6, v7);
+        double *to = lanes + c * 8;
+        _mm512_storeu_pd(to, v0), _mm512_storeu_pd(to + 8, v1), _mm512_storeu_pd(to + 16, v2);
+        _mm512_storeu_pd(to + 24, v3), _mm512_storeu_pd(to + 32, v4), _mm512_storeu_pd(to + 40, v5);
+        _mm512_storeu_pd(to + 48, v6), _mm512_storeu_pd(to + 56, v7);
+    }
+#endif
+    for (; c < count; c++)
+        for (long l = 0; l < AFSMC_LANES; l++) lanes[c * AFSMC_LANES + l] = src[l][c];
+}
+
+static inline __attribute__((always_inline)) void lane_out(const double *restrict lanes, long count,
+                                                           double *const *dst) {
+    long c = 0;
+#if defined(__AVX512F__) && AFSMC_LANES == 8
+    for (; c + 8 <= count; c += 8) {
+        const double *from = lanes + c * 8;
+        __m512d v0 = _mm512_loadu_pd(from), v1 = _mm512_loadu_pd(from + 8), v2 = _mm512_loadu_pd(from + 16),
+                v3 = _mm512_loadu_pd(from + 24), v4 = _mm512_loadu_pd(from + 32), v5 = _mm512_loadu_pd(from + 40),
+                v6 = _mm512_loadu_pd(from + 48), v7 = _mm512_loadu_pd(from + 56);
+        AFSMC_TRANSPOSE8(v0, v1, v2, v3, v4, v5, v6, v7);
+        _mm512_storeu_pd(dst[0] + c, v0), _mm512_storeu_pd(dst[1] + c, v1), _mm512_storeu_pd(dst[2] + c, v2);
+        _mm512_storeu_pd(dst[3] + c, v3), _mm512_storeu_pd(dst[4] + c, v4), _mm512_storeu_pd(dst[5] + c, v5);
+        _mm512_storeu_pd(dst[6] + c, v6), _mm512_storeu_pd(dst[7] + c, v7);
+    }
+#endif
+    for (; c < count; c++)
+        for (long l = 0; l < AFSMC_LANES; l++) dst[l][c] = lanes[c * AFSMC_LANES + l];
+}
+
 /* Where a kind's block function finds its inputs and puts its outputs (kernel_source.py's block_layout): the first
  * value of each part; value k of lane l of a part is at (first + k) * AFSMC_LANES + l. */
 typedef struct {
@@ -364,16 +427,27 @@ static int block_run(Net *net, long block, const Kind *K, BlockLayout b, double 
                      long shift, unsigned char *flag) {
     const long n = net->n, L = AFSMC_LANES, q0 = net->blk_ptr[block], count = net->blk_ptr[block + 1] - q0;
     const double *p = net->blk_prm + net->blk_prm_off[block]; /* the block's parameters, lane by lane */
-    for (long k = 0; k < 5 * n; k++)
-        for (long l = 0; l < L; l++) in[(b.R + k) * L + l] = 0.0;
-    for (long l = 0; l < count; l++) {
-        const long i = net->order[q0 + l];
-        for (long q = net->in_ptr[i]; q < net->in_ptr[i + 1]; q++) {
+    double sums[AFSMC_LANES * 5 * n]; /* each lane's sums in a row of its own (vector loops), then into its lane */
+    const double *rows[AFSMC_LANES];
+    for (long l = 0; l < L; l++) {
+        double *restrict sum = sums + l * 5 * n;
+        rows[l] = sum;
+        const long i = l < count ? net->order[q0 + l] : -1; /* the lanes past a short block: zeros */
+        const long q1 = i < 0 ? 0 : net->in_ptr[i], q2 = i < 0 ? 0 : net->in_ptr[i + 1];
+        if (q1 == q2) {
+            for (long k = 0; k < 5 * n; k++) sum[k] = 0.0;
+            continue;
+        }
+        for (long q = q1; q < q2; q++) { /* 0 + the first link's term (not stored first: no store to reload) */
             const long link = net->in_link[q];
             const double *restrict packet = net->dl[link] + shift, weight = net->link_weight[link];
-            for (long k = 0; k < 5 * n; k++) in[(b.R + k) * L + l] += weight * packet[k];
+            if (q == q1)
+                for (long k = 0; k < 5 * n; k++) sum[k] = 0.0 + weight * packet[k];
+            else
+                for (long k = 0; k < 5 * n; k++) sum[k] += weight * packet[k];
         }
     }
+    lane_in(rows, 5 * n, in + b.R * L); /* R, then Rs: b.Rs = b.R + 4n */
     K->block(0, count, in, p, out);
     for (long l = 0; l < count; l++)
         if (!(out[b.big * L + l] < AFSMC_TRIG_MAX)) K->block_exact(l, l + 1, in, p, out);
@@ -406,6 +480,24 @@ static int block_run(Net *net, long block, const Kind *K, BlockLayout b, double 
 static void block_rows(Net *net, long block, const Kind *K, BlockLayout b, const double *in, const double *out,
                        double *const *rows, const unsigned char *flag) {
     const long n = net->n, L = AFSMC_LANES, q0 = net->blk_ptr[block], count = net->blk_ptr[block + 1] - q0;
+    int whole = rows && count == L; /* every lane has its row: the parts move lane_out's way */
+    for (long l = 0; l < count && whole; l++) whole = rows[l] != NULL;
+    if (whole) {
+        const struct { long from, count, to; } part[] = {
+            {b.x, 4 * n, net->w_x}, {b.w, K->m, net->w_w}, {b.terms, 2 * n, net->w_terms}, {b.x, 2 * n, net->w_packet},
+            {b.terms, 2 * n, net->w_packet + 2 * n}, {b.s, n, net->w_packet + 4 * n}, {b.u, n, net->w_u},
+            {b.e, 4 * n, net->w_e}, {b.ds, 2, net->w_ds}};
+        double *to[AFSMC_LANES];
+        for (size_t p = 0; p < sizeof part / sizeof part[0]; p++) {
+            for (long l = 0; l < L; l++) to[l] = rows[l] + part[p].to;
+            lane_out(out + part[p].from * L, part[p].count, to);
+        }
+        for (long l = 0; l < L; l++) to[l] = rows[l] + net->w_R;
+        lane_out(in + b.R * L, 4 * n, to);
+        for (long l = 0; l < L; l++) to[l] = rows[l] + net->w_Rs;
+        lane_out(in + b.Rs * L, n, to);
+        return;
+    }
     for (long l = 0; l < count; l++) {
         double *a = rows && rows[l] ? rows[l] : flag[l] ? net->work + net->order[q0 + l] * net->ws : NULL;
         if (!a) continue;
@@ -1401,7 +1493,8 @@ static int stages_in_turn(Net *net, Adaptive *ad, const double *tj, double h, co
  * x0 + sum_i (h a_i) K_i and the error ratio by the operations of stage_state and stage_error, in their order (the
  * same bits), the stages and the new state written to K and xn at the end, the agents' work rows at the last stage.
  * 1 when a lane's checks fail (then nothing is written but the error's work rows). */
-static int block_step(Net *net, const Adaptive *ad, long block, double h, const double *X, double *xn, double *Kv) {
+static int block_step(Net *net, const Adaptive *ad, long block, double h, const double *X, double *xn, double *Kv,
+                      int every_stage) {
     const long n = net->n, L = AFSMC_LANES, S = net->n_state, M = ad->stages, q0 = net->blk_ptr[block];
     const long first = net->order[q0], lo = net->z_off[first];
     const Kind *K = &KINDS[net->kind[first]];
@@ -1409,11 +1502,12 @@ static int block_step(Net *net, const Adaptive *ad, long block, double h, const 
     const long nz = K->nz, width = nz + K->nc, WL = width * L;
     double x0[WL], stages[M * WL], in[b.in_size * L], out[b.out_size * L], ratio[WL];
     unsigned char flag[AFSMC_LANES];
-    for (long k = 0; k < width; k++)
-        for (long l = 0; l < L; l++) {
-            x0[k * L + l] = X[lo + l * width + k];
-            stages[k * L + l] = Kv[lo + l * width + k]; /* stage 1: the last of the step before (FSAL) */
-        }
+    const double *from[AFSMC_LANES];
+    double *to[AFSMC_LANES];
+    for (long l = 0; l < L; l++) from[l] = X + lo + l * width;
+    lane_in(from, width, x0);
+    for (long l = 0; l < L; l++) from[l] = Kv + lo + l * width;
+    lane_in(from, width, stages); /* stage 1: the last of the step before (FSAL) */
     for (long j = 1; j < M; j++) {
         for (long e = 0; e < WL; e++) in[e] = x0[e]; /* the stage state: in's first rows (b.z = 0, b.th = nz) */
         for (long i = 0; i < j; i++) {
@@ -1444,25 +1538,42 @@ static int block_step(Net *net, const Adaptive *ad, long block, double h, const 
     }
     for (long e = 0; e < WL; e++)
         ratio[e] = fabs(ratio[e]) / (ad->atol + ad->rtol * afsmc_max(fabs(x0[e]), fabs(in[e])));
-    for (long l = 0; l < L; l++) { /* the largest ratio of each agent, in state order: the first of equals, a NaN */
-        double largest = 0.0, at = -1.0;
-        for (long k = 0; k < width; k++) {
-            const double r = ratio[k * L + l];
-            if (r != r) {
-                largest = r, at = (double)(lo + l * width + k);
-                break;
-            }
-            if (r > largest) largest = r, at = (double)(lo + l * width + k);
-        }
-        const long i = net->order[q0 + l];
-        net->agent_err[i] = largest;
-        net->agent_err[net->N + i] = at;
+    /* the largest ratio of each agent, in state order: the first of equals, or the first NaN (after which nothing
+     * is larger, nor taken as a first NaN): stage_error's search, in all the lanes at once */
+    double largest[AFSMC_LANES], at[AFSMC_LANES];
+#if defined(__AVX512F__) && AFSMC_LANES == 8
+    __m512d big = _mm512_setzero_pd(), where = _mm512_set1_pd(-1.0);
+    __m512d state = _mm512_set_pd(lo + 7 * width, lo + 6 * width, lo + 5 * width, lo + 4 * width,
+                                  lo + 3 * width, lo + 2 * width, lo + width, lo); /* exact: integers */
+    for (long k = 0; k < width; k++, state = _mm512_add_pd(state, _mm512_set1_pd(1.0))) {
+        const __m512d r = _mm512_loadu_pd(ratio + k * L);
+        const __mmask8 take = _mm512_cmp_pd_mask(r, big, _CMP_GT_OQ)
+                              | (_mm512_cmp_pd_mask(r, r, _CMP_UNORD_Q) & _mm512_cmp_pd_mask(big, big, _CMP_ORD_Q));
+        big = _mm512_mask_mov_pd(big, take, r);
+        where = _mm512_mask_mov_pd(where, take, state);
     }
+    _mm512_storeu_pd(largest, big), _mm512_storeu_pd(at, where);
+#else
+    for (long l = 0; l < L; l++) largest[l] = 0.0, at[l] = -1.0;
     for (long k = 0; k < width; k++)
-        for (long l = 0; l < L; l++) xn[lo + l * width + k] = in[k * L + l];
-    for (long j = 1; j < M; j++)
-        for (long k = 0; k < width; k++)
-            for (long l = 0; l < L; l++) Kv[j * S + lo + l * width + k] = stages[j * WL + k * L + l];
+        for (long l = 0; l < L; l++) {
+            const double r = ratio[k * L + l];
+            const int take = (r > largest[l]) | ((r != r) & (largest[l] == largest[l]));
+            largest[l] = take ? r : largest[l];
+            at[l] = take ? (double)(lo + l * width + k) : at[l];
+        }
+#endif
+    for (long l = 0; l < L; l++) {
+        const long i = net->order[q0 + l];
+        net->agent_err[i] = largest[l];
+        net->agent_err[net->N + i] = at[l];
+    }
+    for (long l = 0; l < L; l++) to[l] = xn + lo + l * width;
+    lane_out(in, width, to);
+    for (long j = every_stage ? 1 : M - 1; j < M; j++) { /* the inner stages only when something reads them */
+        for (long l = 0; l < L; l++) to[l] = Kv + j * S + lo + l * width;
+        lane_out(stages + j * WL, width, to);
+    }
     return 0;
 }
 
@@ -1485,13 +1596,23 @@ static int adaptive_stages(Net *net, Adaptive *ad, double t, double h, int lands
         if (deliver_history(net, ad, tj[j], info, (j - 1) * ad->ftap_stride) != OK)
             return stages_in_turn(net, ad, tj, h, X, xn, K, info);
     }
+    /* After the step its inner stages (2 .. M - 1) are read by the dense output of a sample in it, with modelled
+     * links, and by a quartic history (dopri5's theta^4 coefficient) of the agents it keeps: a tiled block writes
+     * them then only, and its last stage always (the next step's first, FSAL). */
+    const double t_end = lands ? bp : t + h, slack = 1e-9 * (t_end > 1.0 ? t_end : 1.0); /* wider than the run's */
+    const int inner_stages_read = ad->al || (ad->sample_next < ad->n_samples
+                                             && ad->t_samples[ad->sample_next] <= t_end + slack);
+    const int quartic_history = ad->deg == 4;
     int any = 0;
     PARALLEL_BLOCKS_ANY(net, N, any)
     for (long bk = 0; bk < net->n_blocks; bk++) {
         const long q0 = net->blk_ptr[bk], count = net->blk_ptr[bk + 1] - q0, first = net->order[q0];
         const long width = agent_end(net, first) - net->z_off[first];
         if (block_tiled(net, bk, width)) {
-            if (block_step(net, ad, bk, h, X, xn, K)) any = 1;
+            int every_stage = inner_stages_read;
+            for (long l = 0; l < count && !every_stage; l++)
+                every_stage = quartic_history && ad->row_hist[net->order[q0 + l]] >= 0;
+            if (block_step(net, ad, bk, h, X, xn, K, every_stage)) any = 1;
             continue;
         }
         double states[AFSMC_LANES * width];
