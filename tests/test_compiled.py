@@ -241,3 +241,28 @@ def test_cli_runs_the_flat_engine_with_a_chosen_backend(tmp_path):
     doc = json.loads((out / "metrics.json").read_text())
     assert (doc["engine"], doc["backend"]) == ("flat", "c")
     assert main(["run", scenario, "--out", str(out), "--engine", "blocks", "--backend", "c", *short]) == EXIT_BAD_INPUT
+
+
+@pytest.mark.parametrize("method", ["bs23", "dopri5"])
+def test_the_kernel_without_avx512_gives_the_bits_of_the_native_one(method, monkeypatch):
+    """With AVX-512 the adaptive step moves agents into and out of the SIMD lanes by transposes in registers and
+    searches the error ratios of all lanes at once; without it (another machine) scalar loops do: the same bits.
+    On a both-ways ring every agent receives two packets; 19 quadrotors make two full blocks of 8 and a short one."""
+    rng = np.random.default_rng(3)
+    agents = [AgentSpec(quadrotor(), {"x": rng.uniform(-0.5, 0.5), "y": rng.uniform(-0.5, 0.5),
+                                      "phi": rng.uniform(-0.02, 0.02)}) for _ in range(19)]
+    net = build_network(graph.ring(19, both_ways=True), agents, reference=[1.0, 1.0], delay=0.05)
+    record = Record.of(["x1", "u", "s", "summary", "states", "links"], agents=(1, 2, 9, 19))
+
+    def run():
+        return simulate_flat(net, 0.3, backend="c", method=method, output_step=0.01, record=record, threads=1,
+                             rtol=1e-9, atol=1e-9)
+
+    native = run()
+    monkeypatch.setattr(kernel, "NATIVE_FLAG", "-mno-avx512f")  # the portable build: another cache key
+    portable = run()
+    assert native.steps > 20 and native.every_step.t.size == native.steps + 1
+    np.testing.assert_array_equal(portable.outputs, native.outputs)
+    np.testing.assert_array_equal(portable.states, native.states)
+    np.testing.assert_array_equal(portable.every_step.outputs, native.every_step.outputs)
+    assert (portable.steps, portable.rejected_steps) == (native.steps, native.rejected_steps)
