@@ -2,9 +2,9 @@
 
 Run from the repository root (needs the ``bench`` extra: jitcdde)::
 
-    .venv/bin/python benchmarks/bench_jitcdde.py                          # N = 30, 100, 300, 1000, 10^4
+    .venv/bin/python benchmarks/bench_jitcdde.py                          # N = 30 ... 10^4, jitcdde to 1000
     .venv/bin/python benchmarks/bench_jitcdde.py --sizes 30 100           # some sizes
-    .venv/bin/python benchmarks/bench_jitcdde.py --jitcdde-max 1000       # jitcdde only up to N = 1000
+    .venv/bin/python benchmarks/bench_jitcdde.py --jitcdde-max 10000      # jitcdde at N = 10^4 too (its gcc: long)
     .venv/bin/python benchmarks/bench_jitcdde.py --sizes 10000 --add      # a size added to the stored rows
 
 The network is ``bench_engines.swarm(N)``: a star of quadrotors, agent 1 pinned and sending to every other
@@ -21,8 +21,9 @@ evaluations, accepted and rejected steps, and time apart the start-up (jitcdde: 
 engine: flattening the network and loading its kernel), the compilation (jitcdde's gcc run, in a fresh process each
 size; the flat engine's kernel is compiled once for every size and is loaded from its cache) and the integration
 alone (jitcdde: its ``integrate`` calls; the flat engine: ``SimulationResult.timing``). CPU seconds
-(``time.process_time``) are the measure, on one thread; the machine is shared, so the load average is stored beside
-every row. jitcdde runs in a child process with an unlimited stack (its generated code keeps the helpers and the
+(``time.process_time``) are the measure, on one thread (OpenBLAS's too), the least of :data:`REPEATS` runs up to
+N = 1000; the load average is stored beside every row. jitcdde's code generation is made linear in its helpers
+(``jitcdde_model``: the same C, the same bits), without which N = 1000 does not compile in hours. jitcdde runs in a child process with an unlimited stack (its generated code keeps the helpers and the
 stage vectors on the stack: megabytes from N = 10^4).
 
 At N = 10^4 the flat engine also runs on two threads (wall seconds, the speed-up over one thread).
@@ -42,7 +43,11 @@ import time
 import warnings
 from pathlib import Path
 
-import numpy as np
+# One thread on both sides: OpenBLAS's threads, woken by numpy's algebra before a run, spin on the other core for a
+# while after it, and their CPU is counted in the process's (the runs' measure) -- set before numpy is imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # the checkout, not an installed copy
@@ -67,6 +72,13 @@ CHECK_SIZE = 30
 TRACE_MAX = 1000
 #: the flat engine's tolerances tried, loosest first (rtol = atol)
 LADDER = {"bs23": (3e-8, 1e-8, 3e-9, 1e-9), "dopri5": (1e-6, 3e-7, 1e-7, 3e-8, 1e-8)}
+#: Each integration is timed this many times and the least CPU time kept, on both sides, up to REPEAT_MAX agents (the
+#: machine is a shared virtual one: the same run varies by 10-30 %); once above it.
+REPEATS, REPEAT_MAX = 3, 1000
+
+
+def _repeats(n: int) -> int:
+    return REPEATS if n <= REPEAT_MAX else 1
 
 
 def _positions(labels: list[str]) -> list[int]:
@@ -151,7 +163,8 @@ def jitcdde_worker(n: int, tolerances: list[float], out: str) -> None:
     times = np.arange(1, round(HORIZON / OUTPUT_STEP) + 1) * OUTPUT_STEP
     arrays = {}
     for tolerance in tolerances:
-        states, cpu_s, wall_s, _ = _integrate(model.dde, x0, times, tolerance)
+        timed = [_integrate(model.dde, x0, times, tolerance) for _ in range(_repeats(n))]
+        states, cpu_s, wall_s, _ = min(timed, key=lambda run: run[1])
         _, _, _, counter = _integrate(model.dde, x0, times, tolerance, count=True)  # the same steps, counted
         row["runs"].append({"tolerance": tolerance, "integrate_cpu_s": cpu_s, "integrate_wall_s": wall_s,
                             "attempts": counter.attempts, "accepted": counter.accepted,
@@ -185,10 +198,13 @@ def _record(network) -> Record | None:
 
 
 def _flat(network, method: str, tolerance: float, reference, threads: int = 1) -> dict:
-    cpu, wall = time.process_time(), time.perf_counter()
-    result = simulate_flat(network, HORIZON, output_step=OUTPUT_STEP, method=method, rtol=tolerance,
-                           atol=tolerance, threads=threads, record=_record(network))
-    cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+    runs = []
+    for _ in range(_repeats(network.n_agents)):
+        cpu, wall = time.process_time(), time.perf_counter()
+        result = simulate_flat(network, HORIZON, output_step=OUTPUT_STEP, method=method, rtol=tolerance,
+                               atol=tolerance, threads=threads, record=_record(network))
+        runs.append((result, time.process_time() - cpu, time.perf_counter() - wall))
+    result, cpu, wall = min(runs, key=lambda run: run[0].timing["integrate_cpu_s"])
     integrate = result.timing["integrate_cpu_s"]
     return {"method": method, "tolerance": tolerance, "threads": threads, "call_cpu_s": cpu, "call_wall_s": wall,
             "integrate_cpu_s": integrate, "integrate_wall_s": result.timing["integrate_s"],
@@ -303,7 +319,7 @@ def main(argv: list[str] | None = None) -> dict:
     """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="*", default=list(SIZES))
-    parser.add_argument("--jitcdde-max", type=int, default=10_000, help="largest N jitcdde runs at")
+    parser.add_argument("--jitcdde-max", type=int, default=1000, help="largest N jitcdde runs at")
     parser.add_argument("--out", default=str(HERE / "results_jitcdde.json"))
     parser.add_argument("--add", action="store_true",
                         help="keep the rows of --out at the other sizes (each row keeps its own load average)")
