@@ -42,7 +42,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
+# one thread: OpenBLAS's threads, woken before a run, would spin on the other core and count in the process's CPU
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
