@@ -23,8 +23,10 @@ size; the flat engine's kernel is compiled once for every size and is loaded fro
 alone (jitcdde: its ``integrate`` calls; the flat engine: ``SimulationResult.timing``). CPU seconds
 (``time.process_time``) are the measure, on one thread (OpenBLAS's too), the least of :data:`REPEATS` runs up to
 N = 1000; the load average is stored beside every row. jitcdde's code generation is made linear in its helpers
-(``jitcdde_model``: the same C, the same bits), without which N = 1000 does not compile in hours. jitcdde runs in a child process with an unlimited stack (its generated code keeps the helpers and the
-stage vectors on the stack: megabytes from N = 10^4).
+(``jitcdde_model``: the same C, the same bits), without which N = 1000 does not compile in hours.
+jitcdde runs in a child process with an unlimited stack (its generated code keeps the helpers and the stage vectors
+on the stack: megabytes from N = 10^4); that process also times the flat engine at jitcdde's tolerance, a run of
+each method after each of jitcdde's (:data:`REPEATS`), for ratios measured in the same seconds.
 
 At N = 10^4 the flat engine also runs on two threads (wall seconds, the speed-up over one thread).
 Results: ``benchmarks/results_jitcdde.json``.
@@ -72,8 +74,10 @@ CHECK_SIZE = 30
 TRACE_MAX = 1000
 #: the flat engine's tolerances tried, loosest first (rtol = atol)
 LADDER = {"bs23": (3e-8, 1e-8, 3e-9, 1e-9), "dopri5": (1e-6, 3e-7, 1e-7, 3e-8, 1e-8)}
-#: Each integration is timed this many times and the least CPU time kept, on both sides, up to REPEAT_MAX agents (the
-#: machine is a shared virtual one: the same run varies by 10-30 %); once above it.
+#: Each integration is timed this many times and the least CPU time kept, on both sides, up to REPEAT_MAX agents; once
+#: above it. INTERLEAVED: the machine is a shared virtual one whose pace drifts by up to 1.5x over minutes (the same
+#: run: 0.18 s, then 0.28 s seven minutes later), so jitcdde's process also times the flat engine at jitcdde's
+#: tolerance, a run of each method after each of its own: the ratios of those are taken in the same seconds.
 REPEATS, REPEAT_MAX = 3, 1000
 
 
@@ -163,8 +167,16 @@ def jitcdde_worker(n: int, tolerances: list[float], out: str) -> None:
     times = np.arange(1, round(HORIZON / OUTPUT_STEP) + 1) * OUTPUT_STEP
     arrays = {}
     for tolerance in tolerances:
-        timed = [_integrate(model.dde, x0, times, tolerance) for _ in range(_repeats(n))]
+        timed, beside = [], {method: [] for method in LADDER}
+        for _ in range(_repeats(n)):  # jitcdde and the flat engine in turn, in the same seconds (see INTERLEAVED)
+            timed.append(_integrate(model.dde, x0, times, tolerance))
+            if tolerance == TOLERANCE:
+                for method in LADDER:
+                    beside[method].append(_flat_cpu(network, method, tolerance))
         states, cpu_s, wall_s, _ = min(timed, key=lambda run: run[1])
+        if tolerance == TOLERANCE:
+            row["interleaved"] = {"jitcdde_cpu_s": [run[1] for run in timed], **{f"{m}_cpu_s": v for m, v in
+                                                                                beside.items()}}
         _, _, _, counter = _integrate(model.dde, x0, times, tolerance, count=True)  # the same steps, counted
         row["runs"].append({"tolerance": tolerance, "integrate_cpu_s": cpu_s, "integrate_wall_s": wall_s,
                             "attempts": counter.attempts, "accepted": counter.accepted,
@@ -195,6 +207,12 @@ def _run_jitcdde(n: int, tolerances: list[float]) -> tuple[dict, dict]:
 def _record(network) -> Record | None:
     """What the flat engine's runs keep (:data:`TRACE_MAX`): everything, or the states at the samples."""
     return None if network.n_agents <= TRACE_MAX else Record(signals=(), links=False)
+
+
+def _flat_cpu(network, method: str, tolerance: float) -> float:
+    """The integration CPU seconds of one flat-engine run at ``tolerance`` (what :func:`_flat` runs)."""
+    return simulate_flat(network, HORIZON, output_step=OUTPUT_STEP, method=method, rtol=tolerance, atol=tolerance,
+                         threads=1, record=_record(network)).timing["integrate_cpu_s"]
 
 
 def _flat(network, method: str, tolerance: float, reference, threads: int = 1) -> dict:
@@ -258,6 +276,8 @@ def _row(n: int, with_jitcdde: bool) -> dict:
             run["us_per_agent_eval"] = 1e6 * run["integrate_cpu_s"] / run["rhs_evaluations"] / n
         row["jitcdde"] = jit
         target = jit["runs"][0]["state_error"]
+        both = jit["interleaved"]
+        both["ratios"] = {m: min(both[f"{m}_cpu_s"]) / min(both["jitcdde_cpu_s"]) for m in LADDER}
         print(f"  N = {n}: jitcdde compile {jit['compile_cpu_s']:.1f} s CPU, integrate "
               f"{jit['runs'][0]['integrate_cpu_s']:.3f} s CPU, error {target:.1e}", flush=True)
     for method, ladder in LADDER.items():
@@ -272,7 +292,9 @@ def _row(n: int, with_jitcdde: bool) -> dict:
                 chosen["over_jitcdde"] = chosen["integrate_cpu_s"] / j
         print(f"  N = {n}: {method} at 1e-8 {same['integrate_cpu_s']:.3f} s CPU, error {same['state_error']:.1e}"
               + (f"; at equal accuracy (tol {chosen['tolerance']:g}) {chosen['integrate_cpu_s']:.3f} s"
-                 if chosen else ""), flush=True)
+                 if chosen else "")
+              + (f"; at 1e-8 in turn with jitcdde {row['jitcdde']['interleaved']['ratios'][method]:.2f}x"
+                 if target is not None else ""), flush=True)
     if n >= 10_000:
         row["threads"] = {}
         for method in LADDER:
@@ -288,14 +310,18 @@ def _row(n: int, with_jitcdde: bool) -> dict:
 def _table(rows: list[dict]) -> str:
     lines = ["| N | jitcdde compile CPU s | jitcdde integrate CPU s | evals (acc / rej) | error | "
              "bs23 at 1e-8: CPU s (ratio) | evals (acc / rej) | error | bs23 equal accuracy: tol, CPU s (ratio) | "
-             "dopri5 equal accuracy: tol, CPU s (ratio) | evals | error | load |",
-             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "dopri5 equal accuracy: tol, CPU s (ratio) | evals | error | in turn at 1e-8: bs23, dopri5 | load |",
+             "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         j = r.get("jitcdde", {}).get("runs", [{}])[0]
         b, be, de = r["bs23"]["same_tolerance"], r["bs23"]["equal_accuracy"], r["dopri5"]["equal_accuracy"]
 
         def ratio(run):
             return f" ({run['over_jitcdde']:.2f}×)" if run and "over_jitcdde" in run else ""
+
+        def turns(row):
+            ratios = row.get("jitcdde", {}).get("interleaved", {}).get("ratios")
+            return f"{ratios['bs23']:.2f}×, {ratios['dopri5']:.2f}×" if ratios else "—"
 
         def chosen(run):
             return f"{run['tolerance']:.1e}, {run['integrate_cpu_s']:.3f}{ratio(run)}" if run else "—"
@@ -305,7 +331,7 @@ def _table(rows: list[dict]) -> str:
         lines.append(f"| {r['N']} | {jit} | {b['integrate_cpu_s']:.3f}{ratio(b)} | {b['rhs_evaluations']:,} "
                      f"({b['accepted']} / {b['rejected']}) | {b['state_error']:.1e} | {chosen(be)} | {chosen(de)} | "
                      + (f"{de['rhs_evaluations']:,} | {de['state_error']:.1e}" if de else "— | —")
-                     + f" | {r['load_before'][0]:.1f}–{r['load_after'][0]:.1f} |")
+                     + f" | {turns(r)} | {r['load_before'][0]:.1f}–{r['load_after'][0]:.1f} |")
     return "\n".join(lines)
 
 
