@@ -5,6 +5,7 @@ Run from the repository root (needs the ``bench`` extra: jitcdde)::
     .venv/bin/python benchmarks/bench_jitcdde.py                          # N = 30 ... 10^4, jitcdde to 1000
     .venv/bin/python benchmarks/bench_jitcdde.py --sizes 30 100           # some sizes
     .venv/bin/python benchmarks/bench_jitcdde.py --jitcdde-max 10000      # jitcdde at N = 10^4 too (its gcc: long)
+    .venv/bin/python benchmarks/bench_jitcdde.py --sizes 10000 --threads  # one against two threads again, alone
     .venv/bin/python benchmarks/bench_jitcdde.py --sizes 10000 --add      # a size added to the stored rows
 
 The network is ``bench_engines.swarm(N)``: a star of quadrotors, agent 1 pinned and sending to every other
@@ -28,7 +29,8 @@ jitcdde runs in a child process with an unlimited stack (its generated code keep
 on the stack: megabytes from N = 10^4); that process also times the flat engine at jitcdde's tolerance, a run of
 each method after each of jitcdde's (:data:`REPEATS`), for ratios measured in the same seconds.
 
-At N = 10^4 the flat engine also runs on two threads (wall seconds, the speed-up over one thread).
+At N = 10^4 the flat engine also runs on two threads (wall seconds, the speed-up over one thread; one and two in
+turn, the least of three each).
 Results: ``benchmarks/results_jitcdde.json``.
 """
 
@@ -296,15 +298,37 @@ def _row(n: int, with_jitcdde: bool) -> dict:
               + (f"; at 1e-8 in turn with jitcdde {row['jitcdde']['interleaved']['ratios'][method]:.2f}x"
                  if target is not None else ""), flush=True)
     if n >= 10_000:
-        row["threads"] = {}
-        for method in LADDER:
-            one = _flat(network, method, TOLERANCE, reference, threads=1)
-            two = _flat(network, method, TOLERANCE, reference, threads=2)
-            row["threads"][method] = {"one_wall_s": one["integrate_wall_s"], "two_wall_s": two["integrate_wall_s"],
-                                      "speedup": one["integrate_wall_s"] / two["integrate_wall_s"],
-                                      "same_bits": one["state_error"] == two["state_error"]}
+        row["threads"] = _threads(network, reference)
     row["load_after"] = _load()
     return row
+
+
+def _threads(network, reference) -> dict:
+    """One and two threads at jitcdde's tolerance, in turn (1, 2, 1, 2, ...: the machine's pace drifts), the least
+    wall time of each of :data:`REPEATS`; whether the two give the same bits."""
+    out = {}
+    for method in LADDER:
+        runs = {1: [], 2: []}
+        for _ in range(REPEATS):
+            for threads in (1, 2):
+                runs[threads].append(simulate_flat(network, HORIZON, output_step=OUTPUT_STEP, method=method,
+                                                   rtol=TOLERANCE, atol=TOLERANCE, threads=threads,
+                                                   record=_record(network)))
+        one, two = (min(r.timing["integrate_s"] for r in runs[k]) for k in (1, 2))
+        out[method] = {"one_wall_s": one, "two_wall_s": two, "speedup": one / two, "repeats": REPEATS,
+                       "same_bits": all(np.array_equal(r.states, runs[1][0].states) for r in runs[1] + runs[2])}
+        print(f"  N = {network.n_agents}: {method} on two threads {out[method]['speedup']:.2f}x "
+              f"({one:.2f} s -> {two:.2f} s wall)", flush=True)
+    return out
+
+
+def _threads_again(rows: list[dict], sizes: list[int]) -> None:
+    """Re-measure the threads of the stored rows at ``sizes`` (``--threads``), the rest of each row kept."""
+    for row in rows:
+        if row["N"] in sizes and row["N"] >= 10_000:
+            network = swarm(row["N"])
+            simulate_flat(network, OUTPUT_STEP, output_step=OUTPUT_STEP, method="dopri5", threads=1)
+            row["threads"] = _threads(network, None) | {"load": [_load()]}
 
 
 def _table(rows: list[dict]) -> str:
@@ -349,6 +373,8 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--out", default=str(HERE / "results_jitcdde.json"))
     parser.add_argument("--add", action="store_true",
                         help="keep the rows of --out at the other sizes (each row keeps its own load average)")
+    parser.add_argument("--threads", action="store_true",
+                        help="only re-measure one against two threads of the stored rows at --sizes (N >= 10^4)")
     parser.add_argument("--worker", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--tolerances", type=float, nargs="*", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -356,6 +382,11 @@ def main(argv: list[str] | None = None) -> dict:
         jitcdde_worker(args.worker, args.tolerances, args.out)
         return {}
     warnings.simplefilter("ignore")
+    if args.threads:
+        report = json.loads(Path(args.out).read_text())
+        _threads_again(report["rows"], args.sizes)
+        Path(args.out).write_text(json.dumps(report, indent=1))
+        return report
     kept = []
     if args.add and Path(args.out).is_file():
         kept = [r for r in json.loads(Path(args.out).read_text())["rows"] if r["N"] not in args.sizes]
