@@ -480,38 +480,27 @@ static int block_run(Net *net, long block, const Kind *K, BlockLayout b, double 
 static void block_rows(Net *net, long block, const Kind *K, BlockLayout b, const double *in, const double *out,
                        double *const *rows, const unsigned char *flag) {
     const long n = net->n, L = AFSMC_LANES, q0 = net->blk_ptr[block], count = net->blk_ptr[block + 1] - q0;
+    const struct { const double *from; long count, to; } part[] = { /* a part of the lanes -> a field of the row */
+        {out + b.x * L, 4 * n, net->w_x}, {out + b.w * L, K->m, net->w_w}, {out + b.terms * L, 2 * n, net->w_terms},
+        {out + b.x * L, 2 * n, net->w_packet}, {out + b.terms * L, 2 * n, net->w_packet + 2 * n},
+        {out + b.s * L, n, net->w_packet + 4 * n}, {in + b.R * L, 4 * n, net->w_R}, {in + b.Rs * L, n, net->w_Rs},
+        {out + b.u * L, n, net->w_u}, {out + b.e * L, 4 * n, net->w_e}, {out + b.ds * L, 2, net->w_ds}};
+    const size_t parts = sizeof part / sizeof part[0];
     int whole = rows && count == L; /* every lane has its row: the parts move lane_out's way */
     for (long l = 0; l < count && whole; l++) whole = rows[l] != NULL;
     if (whole) {
-        const struct { long from, count, to; } part[] = {
-            {b.x, 4 * n, net->w_x}, {b.w, K->m, net->w_w}, {b.terms, 2 * n, net->w_terms}, {b.x, 2 * n, net->w_packet},
-            {b.terms, 2 * n, net->w_packet + 2 * n}, {b.s, n, net->w_packet + 4 * n}, {b.u, n, net->w_u},
-            {b.e, 4 * n, net->w_e}, {b.ds, 2, net->w_ds}};
         double *to[AFSMC_LANES];
-        for (size_t p = 0; p < sizeof part / sizeof part[0]; p++) {
+        for (size_t p = 0; p < parts; p++) {
             for (long l = 0; l < L; l++) to[l] = rows[l] + part[p].to;
-            lane_out(out + part[p].from * L, part[p].count, to);
+            lane_out(part[p].from, part[p].count, to);
         }
-        for (long l = 0; l < L; l++) to[l] = rows[l] + net->w_R;
-        lane_out(in + b.R * L, 4 * n, to);
-        for (long l = 0; l < L; l++) to[l] = rows[l] + net->w_Rs;
-        lane_out(in + b.Rs * L, n, to);
         return;
     }
     for (long l = 0; l < count; l++) {
         double *a = rows && rows[l] ? rows[l] : flag[l] ? net->work + net->order[q0 + l] * net->ws : NULL;
         if (!a) continue;
-        for (long k = 0; k < 4 * n; k++) a[net->w_x + k] = out[(b.x + k) * L + l];
-        for (long k = 0; k < K->m; k++) a[net->w_w + k] = out[(b.w + k) * L + l];
-        for (long k = 0; k < 2 * n; k++) a[net->w_terms + k] = out[(b.terms + k) * L + l];
-        for (long k = 0; k < 2 * n; k++) a[net->w_packet + k] = out[(b.x + k) * L + l];
-        for (long k = 0; k < 2 * n; k++) a[net->w_packet + 2 * n + k] = out[(b.terms + k) * L + l];
-        for (long k = 0; k < n; k++) a[net->w_packet + 4 * n + k] = out[(b.s + k) * L + l];
-        for (long k = 0; k < 4 * n; k++) a[net->w_R + k] = in[(b.R + k) * L + l];
-        for (long k = 0; k < n; k++) a[net->w_Rs + k] = in[(b.Rs + k) * L + l];
-        for (long k = 0; k < n; k++) a[net->w_u + k] = out[(b.u + k) * L + l];
-        for (long k = 0; k < 4 * n; k++) a[net->w_e + k] = out[(b.e + k) * L + l];
-        for (long k = 0; k < 2; k++) a[net->w_ds + k] = out[(b.ds + k) * L + l];
+        for (size_t p = 0; p < parts; p++)
+            for (long k = 0; k < part[p].count; k++) a[part[p].to + k] = part[p].from[k * L + l];
     }
 }
 
@@ -542,10 +531,11 @@ static void block_evaluate(Net *net, long block, const double *const *z, const d
     double in[b.in_size * L], out[b.out_size * L];
     int tiled = block_tiled(net, block, width);
     for (long l = 0; l < count && tiled; l++) tiled = z[l] == z[0] + l * width && c[l] == z[l] + nz;
+    const double *from[AFSMC_LANES];
+    double *to[AFSMC_LANES];
     if (tiled) {
-        const double *restrict base = z[0];
-        for (long k = 0; k < width; k++)
-            for (long l = 0; l < L; l++) in[(b.z + k) * L + l] = base[l * width + k]; /* z, then th: b.th = nz */
+        for (long l = 0; l < L; l++) from[l] = z[0] + l * width;
+        lane_in(from, width, in + b.z * L); /* z, then th: b.th = nz */
     } else {
         for (long l = 0; l < count; l++) {
             for (long k = 0; k < nz; k++) in[(b.z + k) * L + l] = z[l][k];
@@ -556,11 +546,11 @@ static void block_evaluate(Net *net, long block, const double *const *z, const d
     block_rows(net, block, K, b, in, out, rows, flag);
     const long first = net->order[q0];
     if (tiled && !any) { /* the derivatives of the whole block: z_dot then the adaptive derivatives, agent by agent */
-        double *restrict dst = xdot + net->z_off[first];
-        for (long k = 0; k < nz; k++)
-            for (long l = 0; l < L; l++) dst[l * width + k] = out[(b.zdot + k) * L + l];
-        for (long k = 0; k < nc; k++)
-            for (long l = 0; l < L; l++) dst[l * width + nz + k] = out[(b.dth + k) * L + l];
+        double *dst = xdot + net->z_off[first];
+        for (long l = 0; l < L; l++) to[l] = dst + l * width;
+        lane_out(out + b.zdot * L, nz, to);
+        for (long l = 0; l < L; l++) to[l] = dst + l * width + nz;
+        lane_out(out + b.dth * L, nc, to);
     } else {
         for (long l = 0; l < count; l++) {
             if (flag[l]) continue;
