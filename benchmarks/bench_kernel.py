@@ -77,7 +77,7 @@ MATH_OPERATIONS = {
     # cos's (r2, 6 steps, half, 2 mul, 4 add), the selects of the quadrant and sign (and sin's -0)
     "afsmc_sin": {"add": 2 + 3 + 1 + 6 + 1 + 6 + 4, "mul": 1 + 3 + 1 + 6 + 2 + 1 + 6 + 1 + 2, "div": 0, "select": 3},
 }
-MATH_OPERATIONS["afsmc_cos"] = dict(MATH_OPERATIONS["afsmc_sin"], select=2)
+MATH_OPERATIONS["afsmc_cos"] = MATH_OPERATIONS["afsmc_sin"]  # one body: afsmc_sin_turns, a quadrant on
 #: Independent chains in the peak microkernels (as many as the registers hold with room for the constants).
 CHAINS = 12
 

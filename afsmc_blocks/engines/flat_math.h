@@ -116,22 +116,18 @@ static inline uint64_t afsmc_quadrant(double q) {
     return (afsmc_bits(q + round) - afsmc_bits(round)) & 3u;
 }
 
-static inline double afsmc_sin(double x) {
+/* sin(x + turns pi/2): sin for turns = 0, cos for 1 (cos x = sin(x + pi/2): one quadrant on) */
+static inline double afsmc_sin_turns(double x, uint64_t turns) {
     double q;
     const double r = afsmc_reduce(x, &q);
-    const uint64_t k = afsmc_quadrant(q);
+    const uint64_t k = afsmc_quadrant(q) + turns;
     const double s = afsmc_sin_poly(r), c = afsmc_cos_poly(r);
     const double v = (k & 1u) ? c : s;
     return (k & 2u) ? -v : v;
 }
 
-static inline double afsmc_cos(double x) {
-    double q;
-    const double r = afsmc_reduce(x, &q);
-    const uint64_t k = afsmc_quadrant(q);
-    const double s = afsmc_sin_poly(r), c = afsmc_cos_poly(r);
-    const double v = (k & 1u) ? s : c;
-    return ((k + 1u) & 2u) ? -v : v;
-}
+static inline double afsmc_sin(double x) { return afsmc_sin_turns(x, 0u); }
+
+static inline double afsmc_cos(double x) { return afsmc_sin_turns(x, 1u); }
 
 #endif
