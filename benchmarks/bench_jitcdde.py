@@ -174,7 +174,7 @@ def jitcdde_worker(n: int, tolerances: list[float], out: str) -> None:
             timed.append(_integrate(model.dde, x0, times, tolerance))
             if tolerance == TOLERANCE:
                 for method in LADDER:
-                    beside[method].append(_flat_cpu(network, method, tolerance))
+                    beside[method].append(_run(network, method, tolerance).timing["integrate_cpu_s"])
         states, cpu_s, wall_s, _ = min(timed, key=lambda run: run[1])
         if tolerance == TOLERANCE:
             row["interleaved"] = {"jitcdde_cpu_s": [run[1] for run in timed], **{f"{m}_cpu_s": v for m, v in
@@ -211,22 +211,21 @@ def _record(network) -> Record | None:
     return None if network.n_agents <= TRACE_MAX else Record(signals=(), links=False)
 
 
-def _flat_cpu(network, method: str, tolerance: float) -> float:
-    """The integration CPU seconds of one flat-engine run at ``tolerance`` (what :func:`_flat` runs)."""
-    return simulate_flat(network, HORIZON, output_step=OUTPUT_STEP, method=method, rtol=tolerance, atol=tolerance,
-                         threads=1, record=_record(network)).timing["integrate_cpu_s"]
+def _run(network, method: str, tolerance: float, threads: int = 1, horizon: float = HORIZON):
+    """One flat-engine run of the comparison: to ``horizon``, the samples, rtol = atol = ``tolerance``."""
+    return simulate_flat(network, horizon, output_step=OUTPUT_STEP, method=method, rtol=tolerance, atol=tolerance,
+                         threads=threads, record=_record(network))
 
 
-def _flat(network, method: str, tolerance: float, reference, threads: int = 1) -> dict:
+def _flat(network, method: str, tolerance: float, reference) -> dict:
     runs = []
     for _ in range(_repeats(network.n_agents)):
         cpu, wall = time.process_time(), time.perf_counter()
-        result = simulate_flat(network, HORIZON, output_step=OUTPUT_STEP, method=method, rtol=tolerance,
-                               atol=tolerance, threads=threads, record=_record(network))
+        result = _run(network, method, tolerance)
         runs.append((result, time.process_time() - cpu, time.perf_counter() - wall))
     result, cpu, wall = min(runs, key=lambda run: run[0].timing["integrate_cpu_s"])
     integrate = result.timing["integrate_cpu_s"]
-    return {"method": method, "tolerance": tolerance, "threads": threads, "call_cpu_s": cpu, "call_wall_s": wall,
+    return {"method": method, "tolerance": tolerance, "threads": 1, "call_cpu_s": cpu, "call_wall_s": wall,
             "integrate_cpu_s": integrate, "integrate_wall_s": result.timing["integrate_s"],
             "startup_cpu_s": cpu - integrate, "accepted": result.steps, "rejected": result.rejected_steps,
             "rhs_evaluations": result.rhs_evaluations,
@@ -265,9 +264,8 @@ def equal_accuracy(runs: list[dict], target: float) -> dict | None:
 def _row(n: int, with_jitcdde: bool) -> dict:
     row = {"N": n, "load_before": _load(), "every_step_trace": n <= TRACE_MAX}
     network = swarm(n)
-    simulate_flat(network, OUTPUT_STEP, output_step=OUTPUT_STEP, method="dopri5", threads=1)  # kernel compiled
-    reference = simulate_flat(network, HORIZON, output_step=OUTPUT_STEP, method="dopri5", rtol=REFERENCE_TOLERANCE,
-                              atol=REFERENCE_TOLERANCE, threads=1, record=_record(network))
+    _run(network, "dopri5", TOLERANCE, horizon=OUTPUT_STEP)  # the kernel compiled or loaded, outside the timing
+    reference = _run(network, "dopri5", REFERENCE_TOLERANCE)
     row["reference"] = {"method": "dopri5", "tolerance": REFERENCE_TOLERANCE, "accepted": reference.steps}
     target = None
     if with_jitcdde:
@@ -298,12 +296,12 @@ def _row(n: int, with_jitcdde: bool) -> dict:
               + (f"; at 1e-8 in turn with jitcdde {row['jitcdde']['interleaved']['ratios'][method]:.2f}x"
                  if target is not None else ""), flush=True)
     if n >= 10_000:
-        row["threads"] = _threads(network, reference)
+        row["threads"] = _threads(network)
     row["load_after"] = _load()
     return row
 
 
-def _threads(network, reference) -> dict:
+def _threads(network) -> dict:
     """One and two threads at jitcdde's tolerance, in turn (1, 2, 1, 2, ...: the machine's pace drifts), the least
     wall time of each of :data:`REPEATS`; whether the two give the same bits."""
     out = {}
@@ -311,9 +309,7 @@ def _threads(network, reference) -> dict:
         runs = {1: [], 2: []}
         for _ in range(REPEATS):
             for threads in (1, 2):
-                runs[threads].append(simulate_flat(network, HORIZON, output_step=OUTPUT_STEP, method=method,
-                                                   rtol=TOLERANCE, atol=TOLERANCE, threads=threads,
-                                                   record=_record(network)))
+                runs[threads].append(_run(network, method, TOLERANCE, threads))
         one, two = (min(r.timing["integrate_s"] for r in runs[k]) for k in (1, 2))
         out[method] = {"one_wall_s": one, "two_wall_s": two, "speedup": one / two, "repeats": REPEATS,
                        "same_bits": all(np.array_equal(r.states, runs[1][0].states) for r in runs[1] + runs[2])}
@@ -327,8 +323,8 @@ def _threads_again(rows: list[dict], sizes: list[int]) -> None:
     for row in rows:
         if row["N"] in sizes and row["N"] >= 10_000:
             network = swarm(row["N"])
-            simulate_flat(network, OUTPUT_STEP, output_step=OUTPUT_STEP, method="dopri5", threads=1)
-            row["threads"] = _threads(network, None) | {"load": [_load()]}
+            _run(network, "dopri5", TOLERANCE, horizon=OUTPUT_STEP)  # the kernel loaded, outside the timing
+            row["threads"] = _threads(network) | {"load": [_load()]}
 
 
 def _table(rows: list[dict]) -> str:
