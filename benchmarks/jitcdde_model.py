@@ -219,7 +219,7 @@ def jitcdde_network(network, labels: list[str]) -> JitcddeModel:
     # RecursionError from about a thousand helpers), so it is not run
     helpers, rhs = _named(helpers, rhs)
     with mock.patch("jitcdde._jitcdde.sort_helpers", list):
-        dde = _Named(jitcdde)(rhs, helpers=helpers, delays=delays, max_delay=max(delays),
+        dde = _anchors_only(jitcdde)(rhs, helpers=helpers, delays=delays, max_delay=max(delays),
                               automatic_anchor_helpers=True, verbose=False)
     return JitcddeModel(dde, len(helpers), per_agent, templates_s, time.perf_counter() - start)
 
@@ -246,7 +246,7 @@ def _named(helpers: list, rhs: list) -> tuple[list, list]:
     return [(symbol, named(expression)) for symbol, expression in helpers], [named(e) for e in rhs]
 
 
-def _Named(jitcdde_class):
+def _anchors_only(jitcdde_class):
     """jitcdde whose substitution table keeps only the anchors (its helpers already carry their names)."""
 
     class AnchorsOnly(dict):
