@@ -220,7 +220,7 @@ def jitcdde_network(network, labels: list[str]) -> JitcddeModel:
     helpers, rhs = _named(helpers, rhs)
     with mock.patch("jitcdde._jitcdde.sort_helpers", list):
         dde = _anchors_only(jitcdde)(rhs, helpers=helpers, delays=delays, max_delay=max(delays),
-                              automatic_anchor_helpers=True, verbose=False)
+                                      automatic_anchor_helpers=True, verbose=False)
     return JitcddeModel(dde, len(helpers), per_agent, templates_s, time.perf_counter() - start)
 
 
