@@ -7,11 +7,14 @@
  * value or on a vector of them give the same bits (no contraction, no reassociation: -ffp-contract=off, and no
  * -ffast-math), so an agent's derivative does not depend on the lane it is in.
  *
- * Accuracy (tests/test_kernel_math.py): within 1 ulp of the correctly rounded value over the ranges the kernel
- * meets; exp over the whole double range (0 below -745.2, inf above 709.79, NaN for NaN); sin and cos for
- * |x| < AFSMC_TRIG_MAX (the reduction by pi/2 is exact there), beyond which the kernel evaluates the agent with
- * libm's sin and cos instead (the generated code reports the largest argument it met). The polynomials are the
- * Taylor series, cut where the next term is below half an ulp on the reduced interval.
+ * Accuracy (tests/test_kernel_math.py): within 2 ulp of the correctly rounded value over the ranges the kernel
+ * meets (the worst seen there: exp 0.9, sin 1.3, cos 1.8 ulp); exp over the whole double range (0 below -745.2,
+ * inf above 709.79, NaN for NaN); sin and cos for |x| < AFSMC_TRIG_MAX (the reduction by pi/2 is exact there),
+ * beyond which the kernel evaluates the agent with libm's sin and cos instead (the generated code reports the
+ * largest argument it met). The polynomials are the Taylor series, cut where the next term is below half an ulp on
+ * the reduced interval, and evaluated by Estrin's scheme: pairs of terms, then pairs of pairs, so that the chain of
+ * dependent operations is a few long instead of one per term (a vector pipeline waits on a chain; Horner's rule,
+ * one term after the other, made the block functions 10 % slower, 1.3 / 0.9 / 1.5 ulp).
  */
 
 #ifndef AFSMC_FLAT_MATH_H
@@ -51,19 +54,13 @@ static inline double afsmc_exp(double x) {
     xc = xc < -745.2 ? -745.2 : xc;
     const double k = (xc * inv_ln2 + round) - round;
     const double r = (xc - k * ln2_hi) - k * ln2_lo; /* |r| <= 0.35 */
-    double p = 1.0 / 6227020800.0;                   /* 1/13! */
-    p = p * r + 1.0 / 479001600.0;
-    p = p * r + 1.0 / 39916800.0;
-    p = p * r + 1.0 / 3628800.0;
-    p = p * r + 1.0 / 362880.0;
-    p = p * r + 1.0 / 40320.0;
-    p = p * r + 1.0 / 5040.0;
-    p = p * r + 1.0 / 720.0;
-    p = p * r + 1.0 / 120.0;
-    p = p * r + 1.0 / 24.0;
-    p = p * r + 1.0 / 6.0;
-    p = p * r + 0.5;
-    const double e = 1.0 + (r + (r * r) * p);
+    /* 1/2! + r/3! + ... + r^11/13!, by Estrin's scheme (pairs, then pairs of pairs: short chains) */
+    const double r2 = r * r, r4 = r2 * r2, r8 = r4 * r4;
+    const double b0 = 0.5 + r * (1.0 / 6.0), b1 = 1.0 / 24.0 + r * (1.0 / 120.0);
+    const double b2 = 1.0 / 720.0 + r * (1.0 / 5040.0), b3 = 1.0 / 40320.0 + r * (1.0 / 362880.0);
+    const double b4 = 1.0 / 3628800.0 + r * (1.0 / 39916800.0), b5 = 1.0 / 479001600.0 + r * (1.0 / 6227020800.0);
+    const double p = ((b0 + r2 * b1) + r4 * (b2 + r2 * b3)) + r8 * (b4 + r2 * b5);
+    const double e = 1.0 + (r + r2 * p);
     /* 2^k in two factors, each a normal number, so that a subnormal result is rounded once */
     const double half = (k * 0.5 + round) - round;
     const double result = e * afsmc_pow2(half) * afsmc_pow2(k - half);
@@ -83,28 +80,20 @@ static inline double afsmc_reduce(double x, double *q) {
 
 static inline double afsmc_sin_poly(double r) { /* sin r, |r| <= pi/4 (to r^15) */
     const double r2 = r * r;
-    double p = -1.0 / 1307674368000.0;
-    p = p * r2 + 1.0 / 6227020800.0;
-    p = p * r2 - 1.0 / 39916800.0;
-    p = p * r2 + 1.0 / 362880.0;
-    p = p * r2 - 1.0 / 5040.0;
-    p = p * r2 + 1.0 / 120.0;
-    p = p * r2 - 1.0 / 6.0;
+    const double r4 = r2 * r2, r8 = r4 * r4; /* Estrin's scheme, as afsmc_exp's */
+    const double p = ((-1.0 / 6.0 + r2 * (1.0 / 120.0)) + r4 * (-1.0 / 5040.0 + r2 * (1.0 / 362880.0)))
+                     + r8 * ((-1.0 / 39916800.0 + r2 * (1.0 / 6227020800.0)) + r4 * (-1.0 / 1307674368000.0));
     const double v = r + r * (r2 * p);
     return r == 0.0 ? r : v; /* sin(-0) = -0 */
 }
 
 static inline double afsmc_cos_poly(double r) { /* cos r, |r| <= pi/4 (to r^16) */
     const double r2 = r * r;
-    double p = 1.0 / 20922789888000.0;
-    p = p * r2 - 1.0 / 87178291200.0;
-    p = p * r2 + 1.0 / 479001600.0;
-    p = p * r2 - 1.0 / 3628800.0;
-    p = p * r2 + 1.0 / 40320.0;
-    p = p * r2 - 1.0 / 720.0;
-    p = p * r2 + 1.0 / 24.0;
+    const double r4 = r2 * r2, r8 = r4 * r4; /* Estrin's scheme, as afsmc_exp's */
+    const double p = ((1.0 / 24.0 - r2 * (1.0 / 720.0)) + r4 * (1.0 / 40320.0 - r2 * (1.0 / 3628800.0)))
+                     + r8 * ((1.0 / 479001600.0 - r2 * (1.0 / 87178291200.0)) + r4 * (1.0 / 20922789888000.0));
     const double half = 0.5 * r2;
-    const double rest = (r2 * r2) * p;
+    const double rest = r4 * p;
     /* 1 - r^2/2 + rest, the large part first when it is exact (r^2/2 <= 0.31) */
     const double w = 1.0 - half;
     return w + (((1.0 - w) - half) + rest);
