@@ -2,6 +2,7 @@
 its compile cache, Ctrl-C; and the diagram that the flat engine never builds."""
 
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -241,6 +242,22 @@ def test_cli_runs_the_flat_engine_with_a_chosen_backend(tmp_path):
     doc = json.loads((out / "metrics.json").read_text())
     assert (doc["engine"], doc["backend"]) == ("flat", "c")
     assert main(["run", scenario, "--out", str(out), "--engine", "blocks", "--backend", "c", *short]) == EXIT_BAD_INPUT
+
+
+def test_the_block_function_takes_each_sin_cos_and_exp_of_a_value_once():
+    """The block function's stages are reduced one at a time: its model terms take sin and cos of the cascaded state,
+    which the plant's stage has taken of the same states already; the generated code takes each once."""
+    bound = kernel.KernelNetwork(FlatNetwork(paper.quadrotor_network(), None), 1e-3)
+    source = bound.kernel.path.with_suffix(".c").read_text()
+    body = source[source.index("static void block_0("):]
+    body = body[:body.index("\n}\n")]
+    same = {}  # a value declared as another name is that name's
+    for name, other in re.findall(r"const double (\w+) = ([A-Za-z_]\w*);", body):
+        same[name] = same.get(other, other)
+    calls = [(function, re.sub(r"\b\w+\b", lambda word: same.get(word.group(0), word.group(0)), argument))
+             for function, argument in re.findall(r"afsmc_(sin|cos|exp)\(([^()]*)\)", body)]
+    assert len(calls) >= 12 and {name for name, _ in calls} == {"sin", "cos", "exp"}
+    assert len(set(calls)) == len(calls), sorted(call for call in calls if calls.count(call) > 1)
 
 
 @pytest.mark.parametrize("method", ["bs23", "dopri5"])

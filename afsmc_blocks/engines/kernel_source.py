@@ -23,6 +23,7 @@ and caches it, so this module (and sympy) is imported only when a kernel is not 
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -281,6 +282,50 @@ class _BlockPrinter(_KernelPrinter):
         return super()._print_Pow(expr)
 
 
+_DECLARATION = re.compile(r"^(\s*)const double (\w+) = (.*?);(\s*/\*.*\*/)?$")
+_IDENTIFIER = re.compile(r"\b[A-Za-z_]\w*\b")
+
+
+def _in_names(expression: str, same: Mapping[str, str]) -> str:
+    """``expression`` with each name that stands for another (``same``) written as that one."""
+    return _IDENTIFIER.sub(lambda word: same.get(word.group(0), word.group(0)), expression)
+
+
+def _values_once(lines: Sequence[str]) -> tuple[list[str], dict[str, str]]:
+    """Straight-line declarations with every value computed once across the stages.
+
+    The stages are reduced one at a time (:func:`~afsmc_blocks.codegen.c_source.emit_stages`), so a value an
+    earlier stage has computed is computed again when a later one reaches it under another name: the block
+    function's model terms take sin and cos of the cascaded state ``x``, which the plant's own stage has taken of
+    ``z`` already (``x`` is ``z`` reordered). A declaration of a bare name makes it stand for that name; a
+    declaration whose expression, in those names, was declared before becomes the earlier name. The values left are
+    made by the same operations on the same values in the same order: the same bits.
+
+    Returns
+    -------
+    list of str, dict
+        The declarations (each still declared, the repeated ones as copies) and which name stands for which.
+    """
+    same: dict[str, str] = {}
+    first: dict[str, str] = {}
+    out = []
+    for line in lines:
+        match = _DECLARATION.match(line)
+        if not match:
+            out.append(line)
+            continue
+        indent, name, expression, comment = match.groups()
+        expression = _in_names(expression, same)
+        if _IDENTIFIER.fullmatch(expression):
+            same[name] = same.get(expression, expression)
+        elif expression in first:
+            same[name] = expression = first[expression]
+        else:
+            first[expression] = name
+        out.append(f"{indent}const double {name} = {expression};{comment or ''}")
+    return out, same
+
+
 def _block_function(plant: Plant, settings: ControllerSettings, leader: bool, exact: bool) -> str:
     """``block_@K@`` (or ``block_exact_@K@``): the whole evaluation of the agents of lanes ``lo .. hi`` of a block
     (:func:`block_layout`; parameters ``p``, value ``k`` of lane ``l`` at ``k * AFSMC_LANES + l``), one pass, every
@@ -315,7 +360,8 @@ def _block_function(plant: Plant, settings: ControllerSettings, leader: bool, ex
     check = _outputs("ds", [law.phi.det(), sp.Max(*[sp.Abs(e) for e in law.phi])])
     physics = [(lhs, e.xreplace({**dict(zip(d.u, [s for s, _ in u])), **true})) for lhs, e in stages.physics]
     terms = ModelTerms.of(n)
-    body = emit_stages([*stages.own, sliding, basis, u + dth + check, physics], printer, indent="        ")
+    body, same = _values_once(emit_stages([*stages.own, sliding, basis, u + dth + check, physics], printer,
+                                          indent="        "))
     if printer.missing:
         raise CompiledBackendError(f"the block evaluation of plant '{plant.name}' uses symbols the compiled backend "
                                    f"has no value for: {', '.join(sorted(printer.missing))}")
@@ -337,7 +383,8 @@ def _block_function(plant: Plant, settings: ControllerSettings, leader: bool, ex
              + [f"        const double pt{k} = p[({n_param + k}) * AFSMC_LANES + l];" for k in range(n_param)]
              + [f"        const double g{k} = p[({2 * n_param + k}) * AFSMC_LANES + l];"
                 for k in range(len(GAIN_NAMES) + n + 3)])
-    big = " ".join(f"largest = afsmc_max(largest, fabs({a}));" for a in printer.trig_arguments)
+    arguments = dict.fromkeys(_in_names(a, same) for a in printer.trig_arguments)  # each value once
+    big = " ".join(f"largest = afsmc_max(largest, fabs({a}));" for a in arguments)
     label = "exact_" if exact else ""
     lines = [f"static void block_{label}@K@(long lo, long hi, const double *restrict in, const double *restrict p, "
              "double *restrict out) {",
