@@ -235,6 +235,55 @@ typedef struct {
     double *err;
 } Stage;
 
+/* The non-zero terms (h w_i) K_i, i < count, of a stage state or error estimate: their coefficients into c and where
+ * each K_i starts into terms (K_i at K + i stride); how many. The terms of h w_i = 0 are left out. */
+static inline long nonzero_terms(double h, const double *w, long count, const double *K, long stride,
+                                 const double **terms, double *c) {
+    long n = 0;
+    for (long i = 0; i < count; i++)
+        if ((c[n] = h * w[i]) != 0.0) terms[n++] = K + i * stride;
+    return n;
+}
+
+/* out = start + sum_t c[t] terms[t] over `count` values (start NULL: 0.0 + c[0] terms[0] + ...), term after term
+ * in the order given, in passes of up to four terms (each value's sum in one expression, in that order: the same
+ * bits as one pass per term, in fewer passes) */
+static inline void terms_sum(const double *start, const double *const *terms, const double *c, long n_terms,
+                             long count, double *out) {
+    long t = 0;
+    const double *from = start;
+    if (!from && n_terms == 0) {
+        for (long e = 0; e < count; e++) out[e] = 0.0;
+    } else if (!from) {
+        const double c0 = c[0], *restrict T0 = terms[0];
+        for (long e = 0; e < count; e++) out[e] = 0.0 + c0 * T0[e];
+        from = out, t = 1;
+    } else if (n_terms == 0) {
+        for (long e = 0; e < count; e++) out[e] = from[e];
+    }
+    for (; t < n_terms; from = out) {
+        const long k = n_terms - t < 4 ? n_terms - t : 4;
+        const double *restrict T0 = terms[t], *restrict T1 = terms[t + (k > 1)], *restrict T2 = terms[t + 2 * (k > 2)];
+        const double *restrict T3 = terms[t + 3 * (k > 3)];
+        const double c0 = c[t], c1 = c[t + (k > 1)], c2 = c[t + 2 * (k > 2)], c3 = c[t + 3 * (k > 3)];
+        if (k == 4)
+            for (long e = 0; e < count; e++) out[e] = (((from[e] + c0 * T0[e]) + c1 * T1[e]) + c2 * T2[e]) + c3 * T3[e];
+        else if (k == 3)
+            for (long e = 0; e < count; e++) out[e] = ((from[e] + c0 * T0[e]) + c1 * T1[e]) + c2 * T2[e];
+        else if (k == 2)
+            for (long e = 0; e < count; e++) out[e] = (from[e] + c0 * T0[e]) + c1 * T1[e];
+        else
+            for (long e = 0; e < count; e++) out[e] = from[e] + c0 * T0[e];
+        t += k;
+    }
+}
+
+/* the error estimate err[k] (overwritten) as its ratio to the tolerance atol + rtol max(|x0|, |x|) */
+static inline void error_ratios(double atol, double rtol, const double *restrict x0, const double *restrict x,
+                                long count, double *restrict err) {
+    for (long k = 0; k < count; k++) err[k] = fabs(err[k]) / (atol + rtol * afsmc_max(fabs(x0[k]), fabs(x[k])));
+}
+
 /* the stage state of the states lo .. hi into out[0 .. hi - lo) */
 static inline void stage_state(const Stage *st, long lo, long hi, double *restrict out) {
     const double *restrict x0 = st->x0, *restrict K = st->K;
@@ -250,29 +299,21 @@ static inline void stage_state(const Stage *st, long lo, long hi, double *restri
         }
         return;
     }
-    const long count = hi - lo; /* x0 + sum_i (h a_i) K_i, term after term (the same sums, in a vector loop) */
-    for (long k = 0; k < count; k++) out[k] = x0[lo + k];
-    for (long i = 0; i < st->terms; i++) {
-        const double c = st->h * st->a[i];
-        if (c == 0.0) continue;
-        const double *restrict Ki = K + i * st->S + lo;
-        for (long k = 0; k < count; k++) out[k] += c * Ki[k];
-    }
+    const double *terms[st->terms > 0 ? st->terms : 1]; /* x0 + sum_i (h a_i) K_i, term after term */
+    double c[st->terms > 0 ? st->terms : 1];
+    const long n = nonzero_terms(st->h, st->a, st->terms, K + lo, st->S, terms, c);
+    terms_sum(x0 + lo, terms, c, n, hi - lo, out);
 }
 
 static inline void stage_error(const Stage *st, long row, long N, long lo, long hi) {
     const double *restrict x0 = st->x0, *restrict K = st->K, *restrict X = st->X;
     const long count = hi - lo;
     double ratio[count > 0 ? count : 1]; /* the error estimate, then its ratio to the tolerance (vector loops) */
-    for (long k = 0; k < count; k++) ratio[k] = 0.0;
-    for (long i = 0; i < st->n_err; i++) {
-        const double c = st->h * st->e[i];
-        if (c == 0.0) continue;
-        const double *restrict Ki = K + i * st->S + lo;
-        for (long k = 0; k < count; k++) ratio[k] += c * Ki[k];
-    }
-    for (long k = 0; k < count; k++)
-        ratio[k] = fabs(ratio[k]) / (st->atol + st->rtol * afsmc_max(fabs(x0[lo + k]), fabs(X[lo + k])));
+    const double *terms[st->n_err > 0 ? st->n_err : 1];
+    double c[st->n_err > 0 ? st->n_err : 1];
+    const long n = nonzero_terms(st->h, st->e, st->n_err, K + lo, st->S, terms, c);
+    terms_sum(NULL, terms, c, n, count, ratio);
+    error_ratios(st->atol, st->rtol, x0 + lo, X + lo, count, ratio);
     double largest = 0.0, at = -1.0;
     for (long k = 0; k < count; k++) {
         const double r = ratio[k];
@@ -1478,10 +1519,63 @@ static int stages_in_turn(Net *net, Adaptive *ad, const double *tj, double h, co
     return failed;
 }
 
+/* The largest of each lane's `width` ratios (ratio[k AFSMC_LANES + l]) into largest[l] and its state index
+ * (first + l width + k, as a double) into at[l]: stage_error's search, the first of equals, or the first NaN (after
+ * which nothing is larger, nor taken as a first NaN); 0 and -1 when no ratio is above 0. With AVX-512, in all the
+ * lanes at once in four chains (the ratios k = 4i + c in chain c, the rest in chain 0), each searched in index
+ * order, then joined by the same rule (a NaN before any number, the earlier of equals): the same result as one
+ * search, without one long chain of dependent compares. */
+static inline void lanes_largest(const double *restrict ratio, long width, long first, double *largest, double *at) {
+#if defined(__AVX512F__) && AFSMC_LANES == 8
+    const __m512d base = _mm512_set_pd(first + 7 * width, first + 6 * width, first + 5 * width, first + 4 * width,
+                                       first + 3 * width, first + 2 * width, first + width, first); /* exact */
+    __m512d big[4], where[4];
+    for (int c = 0; c < 4; c++) big[c] = _mm512_setzero_pd(), where[c] = _mm512_set1_pd(-1.0);
+#define AFSMC_SEARCH(c, k)                                                                                   \
+    do {                                                                                                     \
+        const __m512d r = _mm512_loadu_pd(ratio + (k) * AFSMC_LANES);                                        \
+        const __mmask8 first_nan = _mm512_cmp_pd_mask(r, r, _CMP_UNORD_Q)                                    \
+                                   & _mm512_cmp_pd_mask(big[c], big[c], _CMP_ORD_Q);                         \
+        const __mmask8 take = _mm512_cmp_pd_mask(r, big[c], _CMP_GT_OQ) | first_nan;                         \
+        big[c] = _mm512_mask_mov_pd(big[c], take, r);                                                        \
+        where[c] = _mm512_mask_mov_pd(where[c], take, _mm512_add_pd(base, _mm512_set1_pd((double)(k))));    \
+    } while (0)
+    long k = 0;
+    for (; k + 4 <= width; k += 4) {
+        AFSMC_SEARCH(0, k);
+        AFSMC_SEARCH(1, k + 1);
+        AFSMC_SEARCH(2, k + 2);
+        AFSMC_SEARCH(3, k + 3);
+    }
+    for (; k < width; k++) AFSMC_SEARCH(0, k);
+#undef AFSMC_SEARCH
+    for (int c = 1; c < 4; c++) {
+        const __mmask8 nan0 = _mm512_cmp_pd_mask(big[0], big[0], _CMP_UNORD_Q);
+        const __mmask8 nanc = _mm512_cmp_pd_mask(big[c], big[c], _CMP_UNORD_Q);
+        const __mmask8 earlier = _mm512_cmp_pd_mask(where[c], where[0], _CMP_LT_OQ);
+        const __mmask8 larger = _mm512_cmp_pd_mask(big[c], big[0], _CMP_GT_OQ)
+                                | (_mm512_cmp_pd_mask(big[c], big[0], _CMP_EQ_OQ) & earlier);
+        const __mmask8 take = (nanc & (~nan0 | earlier)) | (~nan0 & ~nanc & larger);
+        big[0] = _mm512_mask_mov_pd(big[0], take, big[c]);
+        where[0] = _mm512_mask_mov_pd(where[0], take, where[c]);
+    }
+    _mm512_storeu_pd(largest, big[0]), _mm512_storeu_pd(at, where[0]);
+#else
+    for (long l = 0; l < AFSMC_LANES; l++) largest[l] = 0.0, at[l] = -1.0;
+    for (long k = 0; k < width; k++)
+        for (long l = 0; l < AFSMC_LANES; l++) {
+            const double r = ratio[k * AFSMC_LANES + l];
+            const int take = (r > largest[l]) | ((r != r) & (largest[l] == largest[l]));
+            largest[l] = take ? r : largest[l];
+            at[l] = take ? (double)(first + l * width + k) : at[l];
+        }
+#endif
+}
+
 /* The stages 2 .. M of a step for the agents of a tiled block (block_tiled), in the block's own copies of its start
  * state and stages, lane by lane (structures of arrays, in the cache for the whole step): each stage state
- * x0 + sum_i (h a_i) K_i and the error ratio by the operations of stage_state and stage_error, in their order (the
- * same bits), the stages and the new state written to K and xn at the end, the agents' work rows at the last stage.
+ * x0 + sum_i (h a_i) K_i and the error ratio by stage_state's and stage_error's own sums and ratios (terms_sum,
+ * error_ratios: the same bits), the stages and the new state written to K and xn at the end, the agents' work rows at the last stage.
  * 1 when a lane's checks fail (then nothing is written but the error's work rows). */
 static int block_step(Net *net, const Adaptive *ad, long block, double h, const double *X, double *xn, double *Kv,
                       int every_stage) {
@@ -1498,14 +1592,11 @@ static int block_step(Net *net, const Adaptive *ad, long block, double h, const 
     lane_in(from, width, x0);
     for (long l = 0; l < L; l++) from[l] = Kv + lo + l * width;
     lane_in(from, width, stages); /* stage 1: the last of the step before (FSAL) */
+    const double *terms[M];
+    double c[M];
     for (long j = 1; j < M; j++) {
-        for (long e = 0; e < WL; e++) in[e] = x0[e]; /* the stage state: in's first rows (b.z = 0, b.th = nz) */
-        for (long i = 0; i < j; i++) {
-            const double c = h * ad->A[j * M + i];
-            if (c == 0.0) continue;
-            const double *restrict Ki = stages + i * WL;
-            for (long e = 0; e < WL; e++) in[e] += c * Ki[e];
-        }
+        /* the stage state x0 + sum_i (h a_i) K_i: in's first rows (b.z = 0, b.th = nz) */
+        terms_sum(x0, terms, c, nonzero_terms(h, ad->A + j * M, j, stages, WL, terms, c), WL, in);
         if (block_run(net, block, K, b, in, out, (j - 1) * ad->ftap_stride, flag)) {
             block_rows(net, block, K, b, in, out, NULL, flag);
             return 1;
@@ -1519,40 +1610,11 @@ static int block_step(Net *net, const Adaptive *ad, long block, double h, const 
     double *rows[AFSMC_LANES]; /* the last stage is the step's new state: its work is kept (the summary's) */
     for (long l = 0; l < L; l++) rows[l] = net->work + net->order[q0 + l] * net->ws;
     block_rows(net, block, K, b, in, out, rows, flag);
-    for (long e = 0; e < WL; e++) ratio[e] = 0.0;
-    for (long i = 0; i < M; i++) {
-        const double c = h * ad->E[i];
-        if (c == 0.0) continue;
-        const double *restrict Ki = stages + i * WL;
-        for (long e = 0; e < WL; e++) ratio[e] += c * Ki[e];
-    }
-    for (long e = 0; e < WL; e++)
-        ratio[e] = fabs(ratio[e]) / (ad->atol + ad->rtol * afsmc_max(fabs(x0[e]), fabs(in[e])));
-    /* the largest ratio of each agent, in state order: the first of equals, or the first NaN (after which nothing
-     * is larger, nor taken as a first NaN): stage_error's search, in all the lanes at once */
+    /* the error estimate sum_i (h e_i) K_i, then its ratio to the tolerance */
+    terms_sum(NULL, terms, c, nonzero_terms(h, ad->E, M, stages, WL, terms, c), WL, ratio);
+    error_ratios(ad->atol, ad->rtol, x0, in, WL, ratio);
     double largest[AFSMC_LANES], at[AFSMC_LANES];
-#if defined(__AVX512F__) && AFSMC_LANES == 8
-    __m512d big = _mm512_setzero_pd(), where = _mm512_set1_pd(-1.0);
-    __m512d state = _mm512_set_pd(lo + 7 * width, lo + 6 * width, lo + 5 * width, lo + 4 * width,
-                                  lo + 3 * width, lo + 2 * width, lo + width, lo); /* exact: integers */
-    for (long k = 0; k < width; k++, state = _mm512_add_pd(state, _mm512_set1_pd(1.0))) {
-        const __m512d r = _mm512_loadu_pd(ratio + k * L);
-        const __mmask8 take = _mm512_cmp_pd_mask(r, big, _CMP_GT_OQ)
-                              | (_mm512_cmp_pd_mask(r, r, _CMP_UNORD_Q) & _mm512_cmp_pd_mask(big, big, _CMP_ORD_Q));
-        big = _mm512_mask_mov_pd(big, take, r);
-        where = _mm512_mask_mov_pd(where, take, state);
-    }
-    _mm512_storeu_pd(largest, big), _mm512_storeu_pd(at, where);
-#else
-    for (long l = 0; l < L; l++) largest[l] = 0.0, at[l] = -1.0;
-    for (long k = 0; k < width; k++)
-        for (long l = 0; l < L; l++) {
-            const double r = ratio[k * L + l];
-            const int take = (r > largest[l]) | ((r != r) & (largest[l] == largest[l]));
-            largest[l] = take ? r : largest[l];
-            at[l] = take ? (double)(lo + l * width + k) : at[l];
-        }
-#endif
+    lanes_largest(ratio, width, lo, largest, at);
     for (long l = 0; l < L; l++) {
         const long i = net->order[q0 + l];
         net->agent_err[i] = largest[l];
