@@ -80,6 +80,9 @@ static int afsmc_rk4_threads = 1;  /* the threads of the RK4 step's vector updat
     AFSMC_PRAGMA(omp parallel for schedule(dynamic, 32) num_threads((net)->threads) reduction(|| : var) \
                  if ((net)->threads > 1 && (net)->N >= AFSMC_THREAD_MIN && (count) >= AFSMC_THREAD_MIN))
 
+/* a block's rows of lanes on the stack: aligned to a cache line, so that a vector of 8 doubles never spans two */
+#define AFSMC_ROWS __attribute__((aligned(64)))
+
 /* Max and Min of the generated code: fmax and fmin (the non-NaN argument wins) without a library call */
 static inline double afsmc_max(double a, double b) { return (a > b || b != b) ? a : b; }
 static inline double afsmc_min(double a, double b) { return (a < b || b != b) ? a : b; }
@@ -376,8 +379,9 @@ static int agent_control(Net *net, long q, const double *z, const double *c, dou
 
 /* Moving agents into and out of a block's lanes (structure of arrays): lane_in gathers value c < count of the
  * AFSMC_LANES rows src[l] (c consecutive in each) into lanes[c AFSMC_LANES + l], lane_out scatters them back. With
- * AVX-512 and 8 lanes, eight values of the eight rows at a time by an 8 x 8 transpose in registers (moves only: the
- * same values as the scalar loop that does the rest). */
+ * AVX-512 and 8 lanes, eight values of the eight rows at a time by an 8 x 8 transpose in registers, the last fewer
+ * than eight by the same transpose with masked loads or stores (moves only: the values of the scalar loop, which
+ * does it all without AVX-512). */
 #if defined(__AVX512F__) && AFSMC_LANES == 8
 #include <immintrin.h>
 /* the 8 x 8 transpose of the rows v0 .. v7 in place (written out, so that the values stay in registers) */
@@ -413,6 +417,24 @@ static inline __attribute__((always_inline)) void lane_in(const double *const *s
         _mm512_storeu_pd(to + 24, v3), _mm512_storeu_pd(to + 32, v4), _mm512_storeu_pd(to + 40, v5);
         _mm512_storeu_pd(to + 48, v6), _mm512_storeu_pd(to + 56, v7);
     }
+    if (c < count) { /* the last r < 8 values of each row: masked loads (nothing read past a row), r rows stored */
+        const long r = count - c;
+        const __mmask8 m = (__mmask8)((1u << r) - 1u);
+        __m512d v0 = _mm512_maskz_loadu_pd(m, src[0] + c), v1 = _mm512_maskz_loadu_pd(m, src[1] + c),
+                v2 = _mm512_maskz_loadu_pd(m, src[2] + c), v3 = _mm512_maskz_loadu_pd(m, src[3] + c),
+                v4 = _mm512_maskz_loadu_pd(m, src[4] + c), v5 = _mm512_maskz_loadu_pd(m, src[5] + c),
+                v6 = _mm512_maskz_loadu_pd(m, src[6] + c), v7 = _mm512_maskz_loadu_pd(m, src[7] + c);
+        AFSMC_TRANSPOSE8(v0, v1, v2, v3, v4, v5, v6, v7);
+        double *to = lanes + c * 8;
+        _mm512_storeu_pd(to, v0);
+        if (r > 1) _mm512_storeu_pd(to + 8, v1);
+        if (r > 2) _mm512_storeu_pd(to + 16, v2);
+        if (r > 3) _mm512_storeu_pd(to + 24, v3);
+        if (r > 4) _mm512_storeu_pd(to + 32, v4);
+        if (r > 5) _mm512_storeu_pd(to + 40, v5);
+        if (r > 6) _mm512_storeu_pd(to + 48, v6);
+        c = count;
+    }
 #endif
     for (; c < count; c++)
         for (long l = 0; l < AFSMC_LANES; l++) lanes[c * AFSMC_LANES + l] = src[l][c];
@@ -431,6 +453,22 @@ static inline __attribute__((always_inline)) void lane_out(const double *restric
         _mm512_storeu_pd(dst[0] + c, v0), _mm512_storeu_pd(dst[1] + c, v1), _mm512_storeu_pd(dst[2] + c, v2);
         _mm512_storeu_pd(dst[3] + c, v3), _mm512_storeu_pd(dst[4] + c, v4), _mm512_storeu_pd(dst[5] + c, v5);
         _mm512_storeu_pd(dst[6] + c, v6), _mm512_storeu_pd(dst[7] + c, v7);
+    }
+    if (c < count) { /* the last r < 8 values: r rows loaded (the rest zeros), masked stores (nothing written past) */
+        const long r = count - c;
+        const __mmask8 m = (__mmask8)((1u << r) - 1u);
+        const double *from = lanes + c * 8;
+        const __m512d zero = _mm512_setzero_pd();
+        __m512d v0 = _mm512_loadu_pd(from), v1 = r > 1 ? _mm512_loadu_pd(from + 8) : zero,
+                v2 = r > 2 ? _mm512_loadu_pd(from + 16) : zero, v3 = r > 3 ? _mm512_loadu_pd(from + 24) : zero,
+                v4 = r > 4 ? _mm512_loadu_pd(from + 32) : zero, v5 = r > 5 ? _mm512_loadu_pd(from + 40) : zero,
+                v6 = r > 6 ? _mm512_loadu_pd(from + 48) : zero, v7 = zero;
+        AFSMC_TRANSPOSE8(v0, v1, v2, v3, v4, v5, v6, v7);
+        _mm512_mask_storeu_pd(dst[0] + c, m, v0), _mm512_mask_storeu_pd(dst[1] + c, m, v1);
+        _mm512_mask_storeu_pd(dst[2] + c, m, v2), _mm512_mask_storeu_pd(dst[3] + c, m, v3);
+        _mm512_mask_storeu_pd(dst[4] + c, m, v4), _mm512_mask_storeu_pd(dst[5] + c, m, v5);
+        _mm512_mask_storeu_pd(dst[6] + c, m, v6), _mm512_mask_storeu_pd(dst[7] + c, m, v7);
+        c = count;
     }
 #endif
     for (; c < count; c++)
@@ -569,7 +607,7 @@ static void block_evaluate(Net *net, long block, const double *const *z, const d
     const Kind *K = &KINDS[net->kind[net->order[q0]]];
     const BlockLayout b = block_layout(K, n);
     const long nz = K->nz, nc = K->nc, width = nz + nc;
-    double in[b.in_size * L], out[b.out_size * L];
+    AFSMC_ROWS double in[b.in_size * L], out[b.out_size * L];
     int tiled = block_tiled(net, block, width);
     for (long l = 0; l < count && tiled; l++) tiled = z[l] == z[0] + l * width && c[l] == z[l] + nz;
     const double *from[AFSMC_LANES];
@@ -1584,7 +1622,7 @@ static int block_step(Net *net, const Adaptive *ad, long block, double h, const 
     const Kind *K = &KINDS[net->kind[first]];
     const BlockLayout b = block_layout(K, n);
     const long nz = K->nz, width = nz + K->nc, WL = width * L;
-    double x0[WL], stages[M * WL], in[b.in_size * L], out[b.out_size * L], ratio[WL];
+    AFSMC_ROWS double x0[WL], stages[M * WL], in[b.in_size * L], out[b.out_size * L], ratio[WL];
     unsigned char flag[AFSMC_LANES];
     const double *from[AFSMC_LANES];
     double *to[AFSMC_LANES];
