@@ -490,13 +490,6 @@ static BlockLayout block_layout(const Kind *K, long n) {
     return b;
 }
 
-/* values first .. first + count of lane l of a block's inputs or outputs are all finite */
-static int lane_finite(const double *v, long first, long count, long l) {
-    for (long k = 0; k < count; k++)
-        if (!isfinite(v[(first + k) * AFSMC_LANES + l])) return 0;
-    return 1;
-}
-
 /* The block's received sums R and Rs into its inputs (each receiver's links in link order, as receive), its block
  * function on them (z and th already in `in`), and the checks of each lane into flag[l]: 0, or the first that fails,
  * 1 its own terms (x, w), 2 its received x-parts, 3 its received s or controller states, 4 a singular Phi
@@ -506,51 +499,76 @@ static int block_run(Net *net, long block, const Kind *K, BlockLayout b, double 
                      long shift, unsigned char *flag) {
     const long n = net->n, L = AFSMC_LANES, q0 = net->blk_ptr[block], count = net->blk_ptr[block + 1] - q0;
     const double *p = net->blk_prm + net->blk_prm_off[block]; /* the block's parameters, lane by lane */
-    double sums[AFSMC_LANES * 5 * n]; /* each lane's sums in a row of its own (vector loops), then into its lane */
-    const double *rows[AFSMC_LANES];
-    for (long l = 0; l < L; l++) {
-        double *restrict sum = sums + l * 5 * n;
-        rows[l] = sum;
-        const long i = l < count ? net->order[q0 + l] : -1; /* the lanes past a short block: zeros */
-        const long q1 = i < 0 ? 0 : net->in_ptr[i], q2 = i < 0 ? 0 : net->in_ptr[i + 1];
-        if (q1 == q2) {
-            for (long k = 0; k < 5 * n; k++) sum[k] = 0.0;
-            continue;
-        }
-        for (long q = q1; q < q2; q++) { /* 0 + the first link's term (not stored first: no store to reload) */
-            const long link = net->in_link[q];
-            const double *restrict packet = net->dl[link] + shift, weight = net->link_weight[link];
-            if (q == q1)
-                for (long k = 0; k < 5 * n; k++) sum[k] = 0.0 + weight * packet[k];
-            else
-                for (long k = 0; k < 5 * n; k++) sum[k] += weight * packet[k];
-        }
+    int single = count == L; /* every lane receives one link: its packet moved in, then weighed in the lanes */
+    for (long l = 0; l < count && single; l++) {
+        const long i = net->order[q0 + l];
+        single = net->in_ptr[i + 1] - net->in_ptr[i] == 1;
     }
-    lane_in(rows, 5 * n, in + b.R * L); /* R, then Rs: b.Rs = b.R + 4n */
+    if (single) {
+        const double *packets[AFSMC_LANES];
+        double weight[AFSMC_LANES];
+        for (long l = 0; l < L; l++) {
+            const long link = net->in_link[net->in_ptr[net->order[q0 + l]]];
+            packets[l] = net->dl[link] + shift, weight[l] = net->link_weight[link];
+        }
+        double *restrict R = in + b.R * L; /* R, then Rs: b.Rs = b.R + 4n */
+        lane_in(packets, 5 * n, R);
+        for (long k = 0; k < 5 * n; k++)
+            for (long l = 0; l < L; l++) R[k * L + l] = 0.0 + weight[l] * R[k * L + l];
+    } else {
+        /* each lane's sums in a row of its own (vector loops), then into its lane */
+        AFSMC_ROWS double sums[AFSMC_LANES * 5 * n];
+        const double *rows[AFSMC_LANES];
+        for (long l = 0; l < L; l++) {
+            double *restrict sum = sums + l * 5 * n;
+            rows[l] = sum;
+            const long i = l < count ? net->order[q0 + l] : -1; /* the lanes past a short block: zeros */
+            const long q1 = i < 0 ? 0 : net->in_ptr[i], q2 = i < 0 ? 0 : net->in_ptr[i + 1];
+            if (q1 == q2) {
+                for (long k = 0; k < 5 * n; k++) sum[k] = 0.0;
+                continue;
+            }
+            for (long q = q1; q < q2; q++) { /* 0 + the first link's term (not stored first: no store to reload) */
+                const long link = net->in_link[q];
+                const double *restrict packet = net->dl[link] + shift, weight = net->link_weight[link];
+                if (q == q1)
+                    for (long k = 0; k < 5 * n; k++) sum[k] = 0.0 + weight * packet[k];
+                else
+                    for (long k = 0; k < 5 * n; k++) sum[k] += weight * packet[k];
+            }
+        }
+        lane_in(rows, 5 * n, in + b.R * L); /* R, then Rs: b.Rs = b.R + 4n */
+    }
     K->block(0, count, in, p, out);
     for (long l = 0; l < count; l++)
         if (!(out[b.big * L + l] < AFSMC_TRIG_MAX)) K->block_exact(l, l + 1, in, p, out);
-    int bad[4][AFSMC_LANES]; /* the checks in fixed-length lane loops */
-    for (long l = 0; l < L; l++) bad[0][l] = bad[1][l] = bad[2][l] = bad[3][l] = 0;
+    /* The checks, in the lanes: v * 0 is NaN exactly when v is not finite (else +-0, whose sums stay +-0), so a sum
+     * of them is NaN exactly when one of its values is not finite. */
+    double own[AFSMC_LANES], received[AFSMC_LANES], states[AFSMC_LANES], scale[AFSMC_LANES];
+    int bad[AFSMC_LANES];
+    for (long l = 0; l < L; l++) own[l] = received[l] = states[l] = 0.0, scale[l] = 1.0;
     for (long k = 0; k < 4 * n + K->m; k++) /* x then w: b.w = b.x + 4n */
-        for (long l = 0; l < L; l++) bad[0][l] |= !isfinite(out[(b.x + k) * L + l]);
+        for (long l = 0; l < L; l++) own[l] += out[(b.x + k) * L + l] * 0.0;
     for (long k = 0; k < 4 * n; k++)
-        for (long l = 0; l < L; l++) bad[1][l] |= !isfinite(in[(b.R + k) * L + l]);
+        for (long l = 0; l < L; l++) received[l] += in[(b.R + k) * L + l] * 0.0;
     for (long k = 0; k < n; k++)
-        for (long l = 0; l < L; l++) bad[2][l] |= !isfinite(in[(b.Rs + k) * L + l]);
+        for (long l = 0; l < L; l++) states[l] += in[(b.Rs + k) * L + l] * 0.0;
     for (long k = 0; k < K->nc; k++)
-        for (long l = 0; l < L; l++) bad[2][l] |= !isfinite(in[(b.th + k) * L + l]);
-    for (long l = 0; l < L; l++) {
-        const double det = out[b.ds * L + l], largest = out[(b.ds + 1) * L + l];
-        double scale = 1.0; /* max |Phi_ij| ** n */
-        for (long k = 0; k < n; k++) scale *= largest;
-        bad[3][l] = !isfinite(det) || fabs(det) <= p[(2 * K->np + 8 + n) * L + l] * scale;
-    }
+        for (long l = 0; l < L; l++) states[l] += in[(b.th + k) * L + l] * 0.0;
+    for (long k = 0; k < n; k++) /* max |Phi_ij| ** n */
+        for (long l = 0; l < L; l++) scale[l] *= out[(b.ds + 1) * L + l];
     int any = 0;
-    for (long l = 0; l < count; l++) {
-        flag[l] = (unsigned char)(bad[0][l] ? 1 : bad[1][l] ? 2 : bad[2][l] ? 3 : bad[3][l] ? 4 : 0);
-        any |= flag[l];
+    for (long l = 0; l < L; l++) {
+        const double det = out[b.ds * L + l];
+        const int singular = !isfinite(det) || fabs(det) <= p[(2 * K->np + 8 + n) * L + l] * scale[l];
+        bad[l] = own[l] != own[l]             ? 1
+                 : received[l] != received[l] ? 2
+                 : states[l] != states[l]     ? 3
+                 : singular                   ? 4
+                                              : 0;
+        any |= l < count ? bad[l] : 0;
     }
+    for (long l = 0; l < count; l++) flag[l] = (unsigned char)bad[l];
     return any;
 }
 
