@@ -339,6 +339,32 @@ def test_divergence_is_reported():
     assert bs23.value.time == pytest.approx(rk4.value.time, abs=0.05)
 
 
+def test_a_collapsed_step_is_checked_at_its_trial_state(monkeypatch):
+    """An accepted step swaps the state's two buffers instead of copying its new state; a step that collapses is
+    checked at the trial state it left in the run's ``xn`` (a plant out of its domain says more than the collapse).
+    That is the trial, not the accepted state, after an odd number of accepted steps (the buffers swapped) as after an
+    even one: agent 3 pitches towards 90 degrees at three rates, whose collapses come after 98, 99 and 97 steps."""
+    seen = []
+    check = flat_adaptive.AdaptiveRun._check
+
+    def record(self, code, X):
+        if code == 4:  # STEP_UNDERFLOW
+            seen.append((self.ad.accepted, self.arrays["xn"].copy(), X.copy()))
+        check(self, code, X)
+
+    monkeypatch.setattr(flat_adaptive.AdaptiveRun, "_check", record)
+    net = paper.quadrotor_network()
+    labels = simulate_flat(net, 1e-3, backend="numpy").state_labels
+    for rate in (30.0, 32.0, 33.0):
+        x0 = net.initial_state()
+        x0[labels.index("plant3_theta")], x0[labels.index("plant3_thetadot")] = 1.5, rate
+        with pytest.raises(SimulationDivergedError, match="step fell below 1e-10 s"):
+            simulate_flat(net, 0.2, x0=x0, method="dopri5")
+    assert len(seen) == 3 and {accepted % 2 for accepted, _, _ in seen} == {0, 1}
+    for _, trial, state in seen:  # the collapsing step's trial, blown up far from the state it started from
+        assert np.abs(trial - state).max() > 1.0
+
+
 def test_domain_edge_and_singular_phi_are_reported():
     net = paper.quadrotor_network()
     labels = simulate_flat(net, 1e-3, backend="numpy").state_labels

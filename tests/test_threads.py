@@ -145,6 +145,26 @@ def test_a_step_whose_agent_fails_within_it_is_made_again_stage_by_stage(monkeyp
     assert errors[0].partial.t.size >= 2
 
 
+def test_a_collapsing_step_names_the_state_of_the_largest_error_as_stage_by_stage(monkeypatch):
+    """Agent 11 of a star of 17 (the followers fill two blocks of the kernel's lanes) pitches towards 90 degrees, where
+    the model's 1 / cos(theta) blows up: dopri5's step collapses. Made agent by agent, the error ratios of a whole
+    block are searched in the lanes at once; stage by stage, agent after agent: both name the same state, at the same
+    time."""
+    agents = [AgentSpec(quadrotor(), {"x": 0.1 * k}) for k in range(17)]
+    agents[10] = AgentSpec(quadrotor(), {"theta": 1.5, "thetadot": 30.0})
+    network = build_network(graph.star(17), agents, reference=[1.0, 1.0], delay=0.05)
+
+    def run():
+        with pytest.raises(SimulationDivergedError, match=r"step fell below 1e-10 s .* largest error in "
+                                                          r"(plant|afsmc)11_") as info:
+            simulate(network, 0.2, engine="flat", backend="c", method="dopri5", output_step=0.01)
+        return info.value
+
+    errors = _by_agent_then_by_stage(monkeypatch, run)
+    assert str(errors[0]) == str(errors[1]) and errors[0].agent == 11
+    assert errors[0].time == errors[1].time > 0
+
+
 @pytest.mark.parametrize("method", ["rk4", "dopri5"])
 def test_link_models_give_the_bits_of_one_thread(method):
     """A star whose links vary, lose packets at random and sample (docs/theory.md §10.9): the kernel's loops over

@@ -38,12 +38,15 @@
  * control, derivative) while its rows are in the cache, its work row on the stack unless something reads
  * it after the evaluation; an adaptive step, whose stages then read no other agent's stages of the step,
  * makes all the stages of an agent in a row (adaptive_stages), each stage state formed just before the
- * agent's own terms and the error ratio just after its last derivative; and an accepted step copies its
- * new state and derivative and checks them agent by agent in one pass.
+ * agent's own terms and the error ratio just after its last derivative; and an accepted step takes its
+ * new state by swapping the state's two buffers, copies its last derivative (FSAL) and checks the state in
+ * passes over the whole vector.
  */
 
 #include <math.h>
 #include <stddef.h>
+#include <stdlib.h>
+#include <string.h>
 
 /* the four vector updates of the RK4 step run on the kernel's threads too (see PARALLEL below) */
 #define AFSMC_RK4_PARALLEL AFSMC_PRAGMA(omp parallel for schedule(dynamic, 4096) num_threads(afsmc_rk4_threads) \
@@ -1138,17 +1141,38 @@ static int diverged(const Net *net, const double *X) {
     return bad;
 }
 
-/* An accepted step's new state xn into X and its last stage's derivative into the first stage's, agent by agent;
- * whether X is non-finite or a plant is outside its domain (diverged) */
-static int accept_state(const Net *net, double *restrict X, const double *restrict xn, double *restrict k_first,
+/* the agents' states tile the state vector, X[0 .. n_state), agent after agent (then whole-vector loops serve them) */
+static int states_tile(const Net *net) {
+    int tiles = net->N > 0 && net->z_off[0] == 0 && agent_end(net, net->N - 1) == net->n_state;
+    for (long i = 1; i < net->N && tiles; i++) tiles = net->z_off[i] == agent_end(net, i - 1);
+    return tiles;
+}
+
+/* An accepted step's last stage's derivative into the first stage's (FSAL), and whether its new state xn is
+ * non-finite or a plant is outside its domain (diverged). When the agents tile the state vector (`tiles`:
+ * states_tile), in chunks of the whole vector (one copy and one finiteness loop per chunk, not per agent), else
+ * agent by agent. */
+static int accept_state(const Net *net, int tiles, const double *restrict xn, double *restrict k_first,
                         const double *restrict k_last) {
     int bad = 0;
+    if (tiles) {
+        const long S = net->n_state, chunk = 4096, chunks = (S + chunk - 1) / chunk;
+        PARALLEL_BLOCKS_ANY(net, net->N, bad)
+        for (long c = 0; c < chunks; c++) {
+            const long lo = c * chunk, count = S - lo < chunk ? S - lo : chunk;
+            memcpy(k_first + lo, k_last + lo, sizeof(double) * count);
+            if (!all_finite(xn + lo, count)) bad = 1;
+        }
+        PARALLEL_ANY(net, net->N, bad)
+        for (long i = 0; i < net->N; i++)
+            if (KINDS[net->kind[i]].domain(xn + net->z_off[i])) bad = 1;
+        return bad;
+    }
     PARALLEL_ANY(net, net->N, bad)
     for (long i = 0; i < net->N; i++) {
         const long lo = net->z_off[i], hi = agent_end(net, i);
-        for (long k = lo; k < hi; k++) X[k] = xn[k];
         for (long k = lo; k < hi; k++) k_first[k] = k_last[k];
-        if (agent_diverged(net, X, i)) bad = 1;
+        if (agent_diverged(net, xn, i)) bad = 1;
     }
     return bad;
 }
@@ -1338,9 +1362,6 @@ typedef struct AdaptiveLinks {
 } AdaptiveLinks;
 
 enum { STEP_UNDERFLOW = 4, NO_MEMORY = 5 };
-
-#include <stdlib.h>
-#include <string.h>
 
 void afsmc_adaptive_free(Adaptive *ad) {
     free(ad->ht);
@@ -1897,15 +1918,14 @@ int afsmc_adaptive_start(Net *net, Adaptive *ad, const double *X, double *t_out,
     return OK;
 }
 
-/* Accepted steps from ad->t until t >= t_stop or the last breakpoint (t_final), X updated in place;
- * the samples passed on the way are written (progress[1] counts them), and the metric signals at every accepted
- * step (progress[2]; the call returns early when their rows are full, for the caller to make room). Where a run
- * stops does not change its steps: t_stop only says when to return. */
-int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop, double *t_out, double *y_out,
-                       long n_out, double *x_out, long *progress, double *info) {
+/* The steps of afsmc_adaptive_run from the state *state (the new state into *next): an accepted step swaps the two
+ * buffers (no copy), so *state is the run's state whenever this returns. */
+static int adaptive_steps(Net *net, Adaptive *ad, double **state, double **next, double t_stop, double *t_out,
+                          double *y_out, long n_out, double *x_out, long *progress, double *info) {
     const long S = net->n_state, M = ad->stages;
     const double t_final = ad->bp[ad->n_bp - 1];
-    double *restrict K = ad->K, *restrict xn = ad->xn;
+    double *restrict K = ad->K, *X = *state, *xn = *next;
+    const int tiles = states_tile(net); /* the layout of the run: once per call, not per step */
     int code;
     while (ad->t < t_stop && ad->t < t_final && (net->f_out == 0 || progress[2] < net->f_cap)) {
         const double t = ad->t, eps = 1e-12 * (t > 1.0 ? t : 1.0), h_min = 1e-10 * (t > 1.0 ? t : 1.0);
@@ -1968,7 +1988,10 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
             write_sample(net, ad, ts, ad->xq, t_out, y_out, n_out, x_out, progress);
         }
         ring_trim(ad, t_new);  /* after the samples, which look back from times before t_new */
-        const int bad = accept_state(net, X, xn, K, K + (M - 1) * S);
+        const int bad = accept_state(net, tiles, xn, K, K + (M - 1) * S);
+        double *swap = X; /* xn is the state now, and X's buffer the next step's */
+        X = xn, xn = swap;
+        *state = X, *next = xn;
         if (ad->al && !bad) {
             if ((code = links_at(net, ad, t_new, X, info)) != OK) return code;
             while (ad->sample_next < ad->n_samples && ad->t_samples[ad->sample_next] <= t_new + eps) {
@@ -1993,4 +2016,23 @@ int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop
         if (bad) return fail(info, BAD_STATE, t_new, -1);
     }
     return OK;
+}
+
+/* Accepted steps from ad->t until t >= t_stop or the last breakpoint (t_final), X updated in place;
+ * the samples passed on the way are written (progress[1] counts them), and the metric signals at every accepted
+ * step (progress[2]; the call returns early when their rows are full, for the caller to make room). Where a run
+ * stops does not change its steps: t_stop only says when to return. The state is in X when this returns, also after
+ * a failure (the state at which it happened); a step that collapsed (STEP_UNDERFLOW) leaves its trial state in
+ * ad->xn, where the caller reads it (after an accepted last step ad->xn holds the state before it, which nothing
+ * reads). */
+int afsmc_adaptive_run(Net *net, Adaptive *ad, double *restrict X, double t_stop, double *t_out, double *y_out,
+                       long n_out, double *x_out, long *progress, double *info) {
+    double *state = X, *next = ad->xn; /* swapped by the accepted steps */
+    const int code = adaptive_steps(net, ad, &state, &next, t_stop, t_out, y_out, n_out, x_out, progress, info);
+    if (state != X) /* the state is in ad->xn's buffer and the last new state in X's: their values swapped back */
+        for (long k = 0; k < net->n_state; k++) {
+            const double v = X[k];
+            X[k] = state[k], state[k] = v;
+        }
+    return code;
 }
