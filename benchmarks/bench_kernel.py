@@ -10,7 +10,7 @@ The network is ``bench_engines.swarm(N)`` (a star of quadrotors), the kind measu
 1. **Operations per agent and evaluation**, counted in the generated C of the kind's block function (one agent's
    whole evaluation: own terms, s, the fuzzy basis, control, z_dot): additions and subtractions, multiplications,
    divisions and square roots, compares and selects (max, fabs), and the calls of exp, sin and cos, each worth the
-   operations of its ``flat_math.h`` body (:data:`MATH_OPERATIONS`).
+   operations of its ``flat_math.h`` body (:data:`MATH_OPERATIONS`; the sin and the cos of one value share one).
 2. **The machine's limit for that mix**, from microkernels of our own built with the kernel's compiler flags:
    :data:`CHAINS` independent chains of ``x * m + c`` on vectors of ``AFSMC_LANES`` doubles held in registers (the
    peak of additions and multiplications, fused multiply-adds being off in the kernel), the same for divisions, and
@@ -22,7 +22,9 @@ The network is ``bench_engines.swarm(N)`` (a star of quadrotors), the kind measu
 3. **The block function alone**, timed on one block of 8 agents in the cache: its arithmetic as compiled.
 4. **The whole evaluation in the engine**: bs23 and dopri5 at rtol = atol = 1e-8 over 20 s, one thread, integration
    CPU seconds / evaluations / N: what the stage sums, the received packets, the checks, the error control, the
-   history and the metric signals add to the arithmetic.
+   history and the metric signals add to the arithmetic. Against two limits: the block function's arithmetic
+   alone, and with the arithmetic of the step around it (:func:`method_operations`: the stage states, the error
+   estimate and its ratio to the tolerance), which any implementation of the method does too.
 5. **Memory**: a triad over arrays far beyond the caches (bytes per second), and the bytes an adaptive step moves
    per agent (its state, stages and derivatives read and written), to show whether the engine is bound by memory.
 
@@ -64,20 +66,26 @@ from afsmc_blocks.engines.kernel import (  # noqa: E402
     KernelNetwork,
     compiler,
 )
+from afsmc_blocks.engines.pairs import PAIRS  # noqa: E402
 
-__all__ = ["count_operations", "MATH_OPERATIONS", "main"]
+__all__ = ["count_operations", "method_operations", "MATH_OPERATIONS", "main"]
 
-#: The operations of one call of flat_math.h's functions (counted in its source): additions and subtractions,
-#: multiplications, compares and selects.
+#: The operations of flat_math.h's functions (counted in its source): additions and subtractions, multiplications,
+#: compares and selects. sin and cos are one body (``afsmc_sin_turns``): the reduction by pi/2 and both polynomials
+#: (``afsmc_sin_body``), which the compiler computes once for the sin and the cos of one value, and each call's
+#: quadrant and selects (``afsmc_sin_call``).
 MATH_OPERATIONS = {
-    # clamp (2 selects), k (mul, add, sub), r (2 mul, 2 sub), 11 Horner steps (mul, add), e (2 mul, 2 add),
-    # the halves of k (mul, add, sub; sub), two powers of 2 (2 add each), the product (2 mul), 2 selects
-    "afsmc_exp": {"add": 2 + 2 + 11 + 2 + 2 + 1 + 4, "mul": 1 + 2 + 11 + 2 + 1 + 2, "div": 0, "select": 4},
-    # the reduction (mul, add, sub; 3 mul, 3 sub), the quadrant (add), sin's polynomial (r2, 6 steps, 2 mul + add),
-    # cos's (r2, 6 steps, half, 2 mul, 4 add), the selects of the quadrant and sign (and sin's -0)
-    "afsmc_sin": {"add": 2 + 3 + 1 + 6 + 1 + 6 + 4, "mul": 1 + 3 + 1 + 6 + 2 + 1 + 6 + 1 + 2, "div": 0, "select": 3},
+    # clamp (2 selects), k (mul, add, sub), r (2 mul, 2 sub), the polynomial by Estrin's scheme (r^2, r^4, r^8; six
+    # pairs a + r b; three, one and one combinations: 14 mul, 11 add), e (mul, 2 add), the halves of k (mul, add,
+    # sub; sub), two powers of 2 (2 add each), the product (2 mul), 2 selects
+    "afsmc_exp": {"add": 2 + 2 + 11 + 2 + 3 + 4, "mul": 1 + 2 + 14 + 1 + 1 + 2, "div": 0, "select": 4},
+    # the reduction (mul, add, sub; 3 mul, 3 sub), r^2, r^4, r^8 (3 mul), sin's polynomial (three pairs, three
+    # combinations: 6 mul, 6 add; then r + r (r^2 p): 2 mul, add; -0 kept: a select), cos's (6 mul, 6 add; half,
+    # r^4 p: 2 mul; 1 - r^2/2 and its rounding error: 5 add)
+    "afsmc_sin_body": {"add": 2 + 3 + 6 + 1 + 6 + 5, "mul": 1 + 3 + 3 + 6 + 2 + 6 + 2, "div": 0, "select": 1},
+    # the quadrant (add), the selects of the quadrant and the sign, the negation
+    "afsmc_sin_call": {"add": 1, "mul": 0, "div": 0, "select": 3},
 }
-MATH_OPERATIONS["afsmc_cos"] = MATH_OPERATIONS["afsmc_sin"]  # one body: afsmc_sin_turns, a quadrant on
 #: Independent chains in the peak microkernels (as many as the registers hold with room for the constants).
 CHAINS = 12
 
@@ -95,12 +103,14 @@ def count_operations(c_source: str, function: str) -> dict:
     Returns
     -------
     dict
-        ``add``, ``mul``, ``div``, ``sqrt``, ``select`` (max, fabs, compares), ``neg``, and the calls ``exp``, ``sin``,
-        ``cos``; ``flops``: add + mul + div + sqrt with the calls' operations (:data:`MATH_OPERATIONS`) included.
+        ``add``, ``mul``, ``div``, ``sqrt``, ``select`` (max, fabs, compares), ``neg``, the calls ``exp``, ``sin``,
+        ``cos`` and the distinct arguments of sin and cos (``trig_arguments``); ``flops``: add + mul + div + sqrt
+        with the calls' operations (:data:`MATH_OPERATIONS`) included.
     """
     body = c_source[c_source.index(f"static void {function}("):]
     body = body[:body.index("\n}\n")]
     counts = dict.fromkeys(("add", "mul", "div", "sqrt", "select", "neg", "exp", "sin", "cos"), 0)
+    trig_arguments = set()
     calls = {"afsmc_exp": "exp", "afsmc_sin": "sin", "afsmc_cos": "cos", "sqrt": "sqrt", "afsmc_max": "select",
              "fabs": "select", "afsmc_min": "select"}
     for line in body.splitlines():
@@ -114,12 +124,45 @@ def count_operations(c_source: str, function: str) -> dict:
                 counts["neg"] += 1
             elif isinstance(node, ast.Call):
                 counts[calls[node.func.id]] += 1
-    flops = counts["add"] + counts["mul"] + counts["div"] + counts["sqrt"]
-    for name, key in (("afsmc_exp", "exp"), ("afsmc_sin", "sin"), ("afsmc_cos", "cos")):
-        ops = MATH_OPERATIONS[name]
-        flops += counts[key] * (ops["add"] + ops["mul"] + ops["div"])
-    counts["flops"] = flops
+                if node.func.id in ("afsmc_sin", "afsmc_cos"):
+                    trig_arguments.add(ast.unparse(node.args[0]))
+    counts["trig_arguments"] = len(trig_arguments)
+    counts["flops"] = counts["add"] + counts["mul"] + counts["div"] + counts["sqrt"] + sum(
+        times * (MATH_OPERATIONS[name]["add"] + MATH_OPERATIONS[name]["mul"]) for name, times in _math_uses(counts))
     return counts
+
+
+def _math_uses(counts: dict) -> list[tuple[str, int]]:
+    """How many times each body of :data:`MATH_OPERATIONS` runs in an evaluation with these ``counts``."""
+    return [("afsmc_exp", counts["exp"]), ("afsmc_sin_body", counts["trig_arguments"]),
+            ("afsmc_sin_call", counts["sin"] + counts["cos"])]
+
+
+def method_operations(pair, width: int) -> dict:
+    """The arithmetic an embedded pair's step does around the block function, per agent and evaluation.
+
+    Per step and state: each stage state's terms ``(h a_ji) K_i`` (a multiplication and an addition for each
+    non-zero ``a_ji``), the error estimate's ``(h e_i) K_i`` likewise, and its ratio to the tolerance
+    ``|err| / (atol + rtol max(|x0|, |x|))`` with the search for the largest (three absolute values, a max, a
+    multiplication, an addition, a compare and a select: eight; one division). A step makes ``stages - 1``
+    evaluations (FSAL), over which these are shared.
+
+    Parameters
+    ----------
+    pair : EmbeddedPair
+        The method's tableau (:data:`afsmc_blocks.engines.pairs.PAIRS`).
+    width : int
+        An agent's states (plant and controller).
+
+    Returns
+    -------
+    dict
+        ``addmul`` (additions, multiplications, compares and selects) and ``div``, per agent and evaluation.
+    """
+    terms = sum(1 for j, row in enumerate(pair.a) for value in row[:j] if value != 0)
+    errors = sum(1 for b, b_hat in zip(pair.b, pair.b_hat) if b != b_hat)
+    evaluations = pair.stages - 1
+    return {"addmul": width * (2 * terms + 2 * errors + 8) / evaluations, "div": width / evaluations}
 
 
 HARNESS = r"""
@@ -261,12 +304,13 @@ def main(argv: list[str] | None = None) -> dict:
     rates = _rates(library)
     per_value = rates["seconds_per_value"]
     addmul_ops = counts["add"] + counts["mul"] + counts["select"] + counts["neg"] + sum(
-        counts[key] * sum(MATH_OPERATIONS[name].get(c, 0) for c in ("add", "mul", "select"))
-        for name, key in (("afsmc_exp", "exp"), ("afsmc_sin", "sin"), ("afsmc_cos", "cos")))
+        times * sum(MATH_OPERATIONS[name][c] for c in ("add", "mul", "select")) for name, times in _math_uses(counts))
     divisions = (counts["div"] + counts["sqrt"]) / rates["div_per_s"]
     limit = max(addmul_ops / rates["addmul_flops_per_s"], divisions)
+    # each exp, and each value's sin and cos (one body), at its vector loop's cost
     serial = ((counts["add"] + counts["mul"] + counts["select"] + counts["neg"]) / rates["addmul_flops_per_s"]
-              + divisions + sum(counts[f] * per_value[f] for f in ("exp", "sin", "cos")))
+              + divisions + counts["exp"] * per_value["exp"]
+              + counts["trig_arguments"] * max(per_value["sin"], per_value["cos"]))
     # one block of followers: their inputs from the start of a run, the block's parameters
     b1 = 1 if bound.blk_ptr[1] - bound.blk_ptr[0] == 1 else 0  # the leader is a block of its own
     p = bound.blk_prm[bound.blk_prm_off[b1]:]
@@ -281,9 +325,16 @@ def main(argv: list[str] | None = None) -> dict:
     block_s = library.bench_block(ctypes.c_long(reps), _pointer(inputs), _pointer(np.ascontiguousarray(p)),
                                   _pointer(outputs)) / (reps * LANES)
     engine = {m: _engine(network, m) for m in ("bs23", "dopri5")}
-    # an adaptive step of a block moves per agent: its start state and first stage in, its M - 1 stages and new
-    # state out, then the acceptance reads the new state and last stage and writes the state and first stage
-    step_bytes = {m: 8 * width * (stages + 6) for m, stages in (("bs23", 4), ("dopri5", 7))}
+    # the limit of the whole evaluation: the block function's arithmetic and the step's around it
+    with_method = {}
+    for m in engine:
+        extra = method_operations(PAIRS[m], width)
+        with_method[m] = 1e6 * max((addmul_ops + extra["addmul"]) / rates["addmul_flops_per_s"],
+                                   (counts["div"] + counts["sqrt"] + extra["div"]) / rates["div_per_s"])
+    # an adaptive step of a block moves per agent: its start state and first stage in, its last stage and new
+    # state out (the inner stages only at the steps with a sample), then the acceptance reads the new state and
+    # the last stage and writes the first stage (the state's buffers are swapped)
+    step_bytes = {m: 8 * width * 7 for m in engine}
     report = {
         "N": args.n, "kind": block, "operations_per_agent_eval": counts,
         "machine": {**rates, "addmul_GFLOPs": rates["addmul_flops_per_s"] / 1e9},
@@ -295,6 +346,8 @@ def main(argv: list[str] | None = None) -> dict:
         "block_function_addmul_Gops": addmul_ops / block_s / 1e9,
         "block_over_limit": block_s / limit,
         "engine": {m: {**e, "over_limit": e["us_per_agent_eval"] / (1e6 * limit),
+                       "limit_with_method_us_per_agent_eval": with_method[m],
+                       "over_limit_with_method": e["us_per_agent_eval"] / with_method[m],
                        "over_block_function": e["us_per_agent_eval"] / (1e6 * block_s),
                        "GFLOPs": counts["flops"] / (e["us_per_agent_eval"] * 1e-6) / 1e9,
                        "bytes_per_agent_step": step_bytes[m],
