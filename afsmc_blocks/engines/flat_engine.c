@@ -1652,8 +1652,8 @@ static inline void lanes_largest(const double *restrict ratio, long width, long 
 /* The stages 2 .. M of a step for the agents of a tiled block (block_tiled), in the block's own copies of its start
  * state and stages, lane by lane (structures of arrays, in the cache for the whole step): each stage state
  * x0 + sum_i (h a_i) K_i and the error ratio by stage_state's and stage_error's own sums and ratios (terms_sum,
- * error_ratios: the same bits), the stages and the new state written to K and xn at the end, the agents' work rows at the last stage.
- * 1 when a lane's checks fail (then nothing is written but the error's work rows). */
+ * error_ratios: the same bits), the stages and the new state written to K and xn at the end, the agents' work rows
+ * at the last stage. 1 when a lane's checks fail (then nothing is written but the error's work rows). */
 static int block_step(Net *net, const Adaptive *ad, long block, double h, const double *X, double *xn, double *Kv,
                       int every_stage) {
     const long n = net->n, L = AFSMC_LANES, S = net->n_state, M = ad->stages, q0 = net->blk_ptr[block];
