@@ -1141,10 +1141,14 @@ static int diverged(const Net *net, const double *X) {
     return bad;
 }
 
-/* the agents' states tile the state vector, X[0 .. n_state), agent after agent (then whole-vector loops serve them) */
+/* the agents' states tile the state vector, X[0 .. n_state), agent after agent, each plant's states followed by its
+ * controller's (no value between them: then whole-vector loops serve them, and check no value that is not a state) */
 static int states_tile(const Net *net) {
     int tiles = net->N > 0 && net->z_off[0] == 0 && agent_end(net, net->N - 1) == net->n_state;
-    for (long i = 1; i < net->N && tiles; i++) tiles = net->z_off[i] == agent_end(net, i - 1);
+    for (long i = 0; i < net->N && tiles; i++) {
+        const int contiguous = net->c_off[i] == net->z_off[i] + KINDS[net->kind[i]].nz;
+        tiles = contiguous && (i == 0 || net->z_off[i] == agent_end(net, i - 1));
+    }
     return tiles;
 }
 
