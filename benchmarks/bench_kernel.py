@@ -22,7 +22,9 @@ The network is ``bench_engines.swarm(N)`` (a star of quadrotors), the kind measu
 3. **The block function alone**, timed on one block of 8 agents in the cache: its arithmetic as compiled.
 4. **The whole evaluation in the engine**: bs23 and dopri5 at rtol = atol = 1e-8 over 20 s, one thread, integration
    CPU seconds / evaluations / N: what the stage sums, the received packets, the checks, the error control, the
-   history and the metric signals add to the arithmetic. Against two limits: the block function's arithmetic
+   history and the metric signals add to the arithmetic, the runs that keep everything (the metric signals of every
+   agent at every accepted step too) and those that keep the states at the samples only (as jitcdde does) taken in
+   turn. Against two limits: the block function's arithmetic
    alone, and with the arithmetic of the step around it (:func:`method_operations`: the stage states, the error
    estimate and its ratio to the tolerance), which any implementation of the method does too.
 5. **Memory**: a triad over arrays far beyond the caches (bytes per second), and the bytes an adaptive step moves
@@ -67,6 +69,7 @@ from afsmc_blocks.engines.kernel import (  # noqa: E402
     compiler,
 )
 from afsmc_blocks.engines.pairs import PAIRS  # noqa: E402
+from afsmc_blocks.engines.record import Record  # noqa: E402
 
 __all__ = ["count_operations", "method_operations", "MATH_OPERATIONS", "main"]
 
@@ -271,14 +274,32 @@ def _rates(library) -> dict:
             "memory_bytes_per_s": triad}
 
 
+#: What the engine's runs keep: everything (the metric signals of every agent at every accepted step too, as the
+#: comparison with jitcdde keeps up to N = 1000), and the states at the samples only (what jitcdde keeps).
+RECORDS = {"everything": None, "states_only": Record(signals=(), links=False)}
+
+
 def _engine(network, method: str) -> dict:
+    """The least integration CPU time of three runs of each record (:data:`RECORDS`), taken in turn (the machine's
+    pace drifts over minutes), per agent and evaluation; the keys without a suffix are the runs that keep
+    everything."""
     simulate_flat(network, 0.5, output_step=0.5, method=method, threads=1)
-    runs = [simulate_flat(network, 20.0, output_step=0.5, method=method, rtol=1e-8, atol=1e-8, threads=1)
-            for _ in range(3)]
-    best = min(runs, key=lambda r: r.timing["integrate_cpu_s"])
-    return {"integrate_cpu_s": best.timing["integrate_cpu_s"], "rhs_evaluations": best.rhs_evaluations,
-            "accepted": best.steps, "rejected": best.rejected_steps,
-            "us_per_agent_eval": 1e6 * best.timing["integrate_cpu_s"] / best.rhs_evaluations / network.n_agents}
+    runs = {name: [] for name in RECORDS}
+    for _ in range(3):
+        for name, record in RECORDS.items():
+            runs[name].append(simulate_flat(network, 20.0, output_step=0.5, method=method, rtol=1e-8, atol=1e-8,
+                                            threads=1, record=record))
+    report = {}
+    for name, results in runs.items():
+        best = min(results, key=lambda r: r.timing["integrate_cpu_s"])
+        suffix = "" if name == "everything" else f"_{name}"
+        report |= {f"integrate_cpu_s{suffix}": best.timing["integrate_cpu_s"],
+                   f"us_per_agent_eval{suffix}": 1e6 * best.timing["integrate_cpu_s"] / best.rhs_evaluations
+                   / network.n_agents}
+        if not suffix:
+            report |= {"rhs_evaluations": best.rhs_evaluations, "accepted": best.steps,
+                       "rejected": best.rejected_steps}
+    return report
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -348,6 +369,7 @@ def main(argv: list[str] | None = None) -> dict:
         "engine": {m: {**e, "over_limit": e["us_per_agent_eval"] / (1e6 * limit),
                        "limit_with_method_us_per_agent_eval": with_method[m],
                        "over_limit_with_method": e["us_per_agent_eval"] / with_method[m],
+                       "over_limit_with_method_states_only": e["us_per_agent_eval_states_only"] / with_method[m],
                        "over_block_function": e["us_per_agent_eval"] / (1e6 * block_s),
                        "GFLOPs": counts["flops"] / (e["us_per_agent_eval"] * 1e-6) / 1e9,
                        "bytes_per_agent_step": step_bytes[m],
