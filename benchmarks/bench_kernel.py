@@ -274,6 +274,12 @@ def _rates(library) -> dict:
             "memory_bytes_per_s": triad}
 
 
+def _limit_seconds(addmul: float, div: float, rates: dict) -> float:
+    """The machine's limit for ``addmul`` add-multiply-class operations and ``div`` divisions: each class at its
+    peak (:func:`_rates`), the two overlapping (the larger of the two times)."""
+    return max(addmul / rates["addmul_flops_per_s"], div / rates["div_per_s"])
+
+
 #: What the engine's runs keep: everything (the metric signals of every agent at every accepted step too, as the
 #: comparison with jitcdde keeps up to N = 1000), and the states at the samples only (what jitcdde keeps).
 RECORDS = {"everything": None, "states_only": Record(signals=(), links=False)}
@@ -324,13 +330,13 @@ def main(argv: list[str] | None = None) -> dict:
     library = _harness(kernel_c, block)
     rates = _rates(library)
     per_value = rates["seconds_per_value"]
-    addmul_ops = counts["add"] + counts["mul"] + counts["select"] + counts["neg"] + sum(
-        times * sum(MATH_OPERATIONS[name][c] for c in ("add", "mul", "select")) for name, times in _math_uses(counts))
-    divisions = (counts["div"] + counts["sqrt"]) / rates["div_per_s"]
-    limit = max(addmul_ops / rates["addmul_flops_per_s"], divisions)
+    own_ops = counts["add"] + counts["mul"] + counts["select"] + counts["neg"]  # the block function's, calls aside
+    addmul_ops = own_ops + sum(times * sum(MATH_OPERATIONS[name][c] for c in ("add", "mul", "select"))
+                               for name, times in _math_uses(counts))
+    div_ops = counts["div"] + counts["sqrt"]
+    limit = _limit_seconds(addmul_ops, div_ops, rates)
     # each exp, and each value's sin and cos (one body), at its vector loop's cost
-    serial = ((counts["add"] + counts["mul"] + counts["select"] + counts["neg"]) / rates["addmul_flops_per_s"]
-              + divisions + counts["exp"] * per_value["exp"]
+    serial = (own_ops / rates["addmul_flops_per_s"] + div_ops / rates["div_per_s"] + counts["exp"] * per_value["exp"]
               + counts["trig_arguments"] * max(per_value["sin"], per_value["cos"]))
     # one block of followers: their inputs from the start of a run, the block's parameters
     b1 = 1 if bound.blk_ptr[1] - bound.blk_ptr[0] == 1 else 0  # the leader is a block of its own
@@ -350,8 +356,7 @@ def main(argv: list[str] | None = None) -> dict:
     with_method = {}
     for m in engine:
         extra = method_operations(PAIRS[m], width)
-        with_method[m] = 1e6 * max((addmul_ops + extra["addmul"]) / rates["addmul_flops_per_s"],
-                                   (counts["div"] + counts["sqrt"] + extra["div"]) / rates["div_per_s"])
+        with_method[m] = 1e6 * _limit_seconds(addmul_ops + extra["addmul"], div_ops + extra["div"], rates)
     # an adaptive step of a block moves per agent: its start state and first stage in, its last stage and new
     # state out (the inner stages only at the steps with a sample), then the acceptance reads the new state and
     # the last stage and writes the first stage (the state's buffers are swapped)
